@@ -1,0 +1,271 @@
+//! Bayesian LOC detector `P(L | E_k,D)` (paper eqs. 3-6) over a sorted window of the last `D`
+//! values of one early-warning signal.
+//!
+//! * Window: the `D` most recent values (the paper's set notation lists D+1; we use D). NaNs
+//!   are kept out of the sorted window and counted; the detector has an output once D values
+//!   were seen and at least `min_valid` of them are finite.
+//! * Prior `P(L)`: median of the window's values `>= 0`, 0 when there are none.
+//! * `W^L`, `W^N`: exact 1-Wasserstein distances to the LOC and nominal references.
+//! * `Phi_L = W^N / (W^L + W^N)` (eq. 4), `Phi_N = 1 - Phi_L`; both 0.5 when both distances
+//!   are 0.
+//! * Posterior (eq. 3) `P Phi_L / (P Phi_L + (1 - P) Phi_N)`, 0 when the denominator is 0.
+
+use alloc::vec::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::reference::{Reference, W1Table};
+use crate::ring::Ring;
+
+/// A window of the last `D` values kept sorted (finite values only) for medians and W1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SortedWindow {
+    ring: Ring,
+    sorted: Vec<f64>,
+}
+
+impl SortedWindow {
+    /// Window of `d >= 1` values; allocates its storage once.
+    pub fn new(d: usize) -> Self {
+        Self {
+            ring: Ring::new(d),
+            sorted: Vec::with_capacity(d.max(1)),
+        }
+    }
+
+    /// Window length `D`.
+    pub fn capacity(&self) -> usize {
+        self.ring.capacity()
+    }
+
+    /// True once `D` values (finite or not) were pushed since the last reset.
+    pub fn is_full(&self) -> bool {
+        self.ring.is_full()
+    }
+
+    /// Finite values in the window, ascending.
+    pub fn sorted(&self) -> &[f64] {
+        &self.sorted
+    }
+
+    /// Non-finite values in the window (excluded from `sorted`).
+    pub fn non_finite(&self) -> usize {
+        self.ring.len() - self.sorted.len()
+    }
+
+    /// Pushes `v`, evicting the oldest value when full. O(log D) search + O(D) memmove,
+    /// no allocation.
+    pub fn push(&mut self, v: f64) {
+        let stored = if v.is_finite() { v } else { f64::NAN };
+        if let Some(old) = self.ring.push(stored) {
+            if old.is_finite() {
+                if let Ok(idx) = self.sorted.binary_search_by(|p| p.total_cmp(&old)) {
+                    self.sorted.remove(idx);
+                }
+            }
+        }
+        if stored.is_finite() {
+            let idx = self
+                .sorted
+                .partition_point(|p| p.total_cmp(&stored).is_lt());
+            self.sorted.insert(idx, stored);
+        }
+    }
+
+    /// Median of the values `>= 0` (0 when none): the paper's prior `P(L)`.
+    pub fn median_non_negative(&self) -> f64 {
+        let start = self.sorted.partition_point(|&p| p < 0.0);
+        let pos = &self.sorted[start..];
+        let n = pos.len();
+        if n == 0 {
+            0.0
+        } else if n % 2 == 1 {
+            pos[n / 2]
+        } else {
+            0.5 * (pos[n / 2 - 1] + pos[n / 2])
+        }
+    }
+
+    /// Internal invariants hold (for restored snapshots): the sorted values are exactly the
+    /// finite values of the ring, in order.
+    pub fn is_consistent(&self) -> bool {
+        if !self.ring.is_consistent() || self.sorted.len() > self.ring.len() {
+            return false;
+        }
+        let mut want: Vec<f64> = self.ring.iter().filter(|v| v.is_finite()).collect();
+        want.sort_by(f64::total_cmp);
+        want == self.sorted
+    }
+
+    /// Forgets all values.
+    pub fn reset(&mut self) {
+        self.ring.clear();
+        self.sorted.clear();
+    }
+}
+
+/// One detector evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct DetectorOutput {
+    /// Prior `P(L)`.
+    pub prior: f64,
+    /// `W^L`: distance to the LOC reference.
+    pub w_loc: f64,
+    /// `W^N`: distance to the nominal reference.
+    pub w_nominal: f64,
+    /// `Phi_L`.
+    pub phi_loc: f64,
+    /// Posterior `P(L | E_k,D)`.
+    pub posterior: f64,
+}
+
+/// Posterior of eqs. 3-6 from a prior and the two distances.
+pub fn posterior(prior: f64, w_loc: f64, w_nominal: f64) -> DetectorOutput {
+    let total = w_loc + w_nominal;
+    let phi_loc = if total > 0.0 { w_nominal / total } else { 0.5 };
+    let phi_nom = 1.0 - phi_loc;
+    let num = prior * phi_loc;
+    let den = num + (1.0 - prior) * phi_nom;
+    let post = if den > 0.0 {
+        (num / den).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    DetectorOutput {
+        prior,
+        w_loc,
+        w_nominal,
+        phi_loc,
+        posterior: post,
+    }
+}
+
+/// Bayesian detector for one (signal, window size) pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BayesianDetector {
+    window: SortedWindow,
+    min_valid: usize,
+    loc_table: W1Table,
+    nominal_table: W1Table,
+}
+
+impl BayesianDetector {
+    /// Detector over `d` samples needing `min_valid` finite values, with W1 tables for the
+    /// given references.
+    pub fn new(d: usize, min_valid: usize, loc: &Reference, nominal: &Reference) -> Self {
+        Self {
+            window: SortedWindow::new(d),
+            min_valid: min_valid.clamp(1, d.max(1)),
+            loc_table: W1Table::new(loc, d),
+            nominal_table: W1Table::new(nominal, d),
+        }
+    }
+
+    /// Window size `D`.
+    pub fn window_len(&self) -> usize {
+        self.window.capacity()
+    }
+
+    /// The sorted window (for inspection).
+    pub fn window(&self) -> &SortedWindow {
+        &self.window
+    }
+
+    /// Pushes one value of `E_k` and evaluates; `None` while the window has no output.
+    pub fn step(&mut self, e: f64, loc: &Reference, nominal: &Reference) -> Option<DetectorOutput> {
+        self.window.push(e);
+        self.evaluate(loc, nominal)
+    }
+
+    /// Evaluates the current window.
+    pub fn evaluate(&self, loc: &Reference, nominal: &Reference) -> Option<DetectorOutput> {
+        let sorted = self.window.sorted();
+        if !self.window.is_full() || sorted.len() < self.min_valid {
+            return None;
+        }
+        let prior = self.window.median_non_negative().clamp(0.0, 1.0);
+        let w_loc = self.loc_table.w1(loc, sorted);
+        let w_nominal = self.nominal_table.w1(nominal, sorted);
+        Some(posterior(prior, w_loc, w_nominal))
+    }
+
+    /// Replaces the window (snapshot restore; the caller checked its capacity).
+    pub(crate) fn set_window(&mut self, w: SortedWindow) {
+        self.window = w;
+    }
+
+    /// Forgets the window.
+    pub fn reset(&mut self) {
+        self.window.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::vec;
+    use proptest::prelude::*;
+
+    #[test]
+    fn posterior_hand_computed() {
+        // P = 0.8, W^L = 0.1, W^N = 0.3 -> Phi_L = 0.75, Phi_N = 0.25
+        // post = 0.6 / (0.6 + 0.2 * 0.25) = 0.6 / 0.65
+        let o = posterior(0.8, 0.1, 0.3);
+        assert!((o.phi_loc - 0.75).abs() < 1e-15);
+        assert!((o.posterior - 0.6 / 0.65).abs() < 1e-15);
+        // Both distances zero -> Phi 0.5 each -> posterior = prior.
+        assert_eq!(posterior(0.3, 0.0, 0.0).posterior, 0.3);
+        // Prior 0 and W^N = 0 (Phi_N = 1): posterior 0. Prior 1 with Phi_L = 0: 0/0 -> 0.
+        assert_eq!(posterior(0.0, 0.5, 0.0).posterior, 0.0);
+        assert_eq!(posterior(1.0, 0.5, 0.0).posterior, 0.0);
+    }
+
+    #[test]
+    fn median_of_non_negative_values() {
+        let mut w = SortedWindow::new(6);
+        for v in [-0.5, 0.2, 0.9, -0.1, 0.4, f64::NAN] {
+            w.push(v);
+        }
+        assert_eq!(w.median_non_negative(), 0.4);
+        assert_eq!(w.non_finite(), 1);
+        w.push(0.6); // evicts -0.5
+        assert_eq!(w.sorted(), &[-0.1, 0.2, 0.4, 0.6, 0.9]);
+        assert_eq!(w.median_non_negative(), 0.5);
+        let mut w = SortedWindow::new(2);
+        w.push(-1.0);
+        w.push(-0.2);
+        assert_eq!(w.median_non_negative(), 0.0);
+    }
+
+    proptest! {
+        #[test]
+        fn sorted_window_equals_batch_sort(xs in proptest::collection::vec(prop_oneof![
+            4 => -1.0f64..1.0, 1 => Just(f64::NAN), 1 => Just(0.5)], 1..300), d in 1usize..50) {
+            let mut w = SortedWindow::new(d);
+            for i in 0..xs.len() {
+                w.push(xs[i]);
+                let lo = (i + 1).saturating_sub(d);
+                let mut want: Vec<f64> = xs[lo..=i].iter().copied().filter(|v| v.is_finite()).collect();
+                want.sort_by(f64::total_cmp);
+                prop_assert_eq!(w.sorted(), &want[..]);
+            }
+        }
+    }
+
+    #[test]
+    fn detector_needs_full_window_and_enough_finite_values() {
+        let loc = Reference::uniform(0.9, 1.0).unwrap();
+        let nom = Reference::empirical(&[0.1, 0.3, 0.5], None).unwrap();
+        let mut d = BayesianDetector::new(4, 3, &loc, &nom);
+        assert!(d.step(0.95, &loc, &nom).is_none());
+        assert!(d.step(0.95, &loc, &nom).is_none());
+        assert!(d.step(f64::NAN, &loc, &nom).is_none());
+        let o = d.step(0.95, &loc, &nom).unwrap();
+        // Window {0.95 x3}: prior 0.95, W^L = 0.025, W^N = mean |0.95 - {0.1,0.3,0.5}| = 0.65.
+        assert!((o.w_loc - 0.025).abs() < 1e-12);
+        assert!((o.w_nominal - 0.65).abs() < 1e-12);
+        let want = posterior(0.95, 0.025, 0.65).posterior;
+        assert_eq!(o.posterior, want);
+        assert!(d.step(f64::NAN, &loc, &nom).is_none()); // only 2 finite of 4
+        let _ = vec![0];
+    }
+}

@@ -1,0 +1,63 @@
+//! # cbefore-core
+//!
+//! Streaming implementation of the Cascaded Bayesian Forecaster (C-BeFore) of
+//! "Critical slowing down for predicting controller induced loss of control in quadrotors":
+//! rotor speeds -> rotor-speed differences ([`layout`]) -> moving-average detrend ([`detrend`])
+//! -> rolling lag-1 autocorrelation ([`ac1`]) -> Bayesian LOC detectors comparing windows of AC1
+//! with nominal and LOC references by exact 1-Wasserstein distance ([`reference`], [`detector`])
+//! -> a cascade of window sizes that turns early detections into a time-to-LOC forecast
+//! ([`cascade`]), gated by an activity rule ([`gate`]) and owned by a [`Monitor`].
+//! [`StreamMonitor`] adds the streaming resampler for timestamped telemetry.
+//!
+//! The crate is pure computation: no I/O, no clock (time is passed in), no allocation per
+//! sample after construction, deterministic (same input, same output bit for bit). It builds
+//! without `std` (with `alloc`) via `default-features = false`.
+//!
+//! NaN policy: an undefined number (warm-up, stuck signal, non-finite input) is NaN in the
+//! outputs, never a made-up 0; detectors leave NaN values out of their windows and count them.
+//!
+//! ```
+//! use cbefore_core::{Monitor, MonitorConfig, MotorLayout, Reference, SignalReferences};
+//! let config = MonitorConfig::preset("cinego").unwrap();
+//! let layout = MotorLayout::builtin("betaflight-quadx").unwrap();
+//! let refs = (0..3).map(|_| SignalReferences {
+//!     loc: Reference::uniform(0.9, 1.0).unwrap(),
+//!     nominal: Reference::normal(0.4, 0.2).unwrap(),
+//! }).collect();
+//! let mut m = Monitor::new(config, layout, refs).unwrap();
+//! let out = m.step(&[20_000.0, 20_100.0, 19_900.0, 20_050.0], Some(true)).unwrap();
+//! assert_eq!(out.state.name(), "inactive"); // settling after take-off
+//! ```
+#![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
+
+extern crate alloc;
+
+pub mod ac1;
+pub mod cascade;
+pub mod config;
+pub mod detector;
+pub mod detrend;
+pub mod error;
+pub mod gate;
+pub mod layout;
+pub mod monitor;
+pub mod profile;
+pub mod reference;
+pub mod resample;
+pub mod ring;
+pub mod stream;
+
+pub use ac1::{lag1_autocorrelation, Ac1Window};
+pub use cascade::{Cascade, CascadeOutput};
+pub use config::{ActivityGateConfig, EwsSpec, MonitorConfig, PRESETS};
+pub use detector::{posterior, BayesianDetector, DetectorOutput, SortedWindow};
+pub use detrend::MovingAverageDetrend;
+pub use error::{Error, Result};
+pub use gate::{ActivityGate, GateEvent};
+pub use layout::{Axis, AxisSignals, Motor, MotorLayout, Spin, BUILTIN_LAYOUTS};
+pub use monitor::{Monitor, MonitorState, SignalReferences, StepOutput};
+pub use profile::{Profile, PROFILE_FORMAT, PROFILE_VERSION};
+pub use reference::{wasserstein_1d, Empirical, Reference, W1Table};
+pub use resample::{PushOutcome, ResampleMethod, Resampler, ResamplerConfig, ResamplerStats};
+pub use stream::{InputHealth, StreamMonitor};

@@ -1,0 +1,444 @@
+//! The monitor: rotor speeds in, LOC warning out, one uniform-rate sample per [`Monitor::step`].
+//!
+//! Per sample: layout -> rotor-speed differences -> per signal `E_k` (detrend, AC1) -> per
+//! (signal, window) Bayesian detector -> per window the mean posterior over the K signals
+//! (eq. 7; only when all K have an output) -> cascade -> state. Nothing is allocated per sample:
+//! every buffer, including the returned [`StepOutput`], is sized at construction.
+
+use alloc::vec;
+use alloc::vec::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::ac1::Ac1Window;
+use crate::cascade::Cascade;
+use crate::config::MonitorConfig;
+use crate::detector::{BayesianDetector, SortedWindow};
+use crate::detrend::MovingAverageDetrend;
+use crate::error::{Error, Result};
+use crate::gate::{ActivityGate, GateEvent};
+use crate::layout::MotorLayout;
+use crate::reference::Reference;
+
+/// The LOC and nominal reference distributions of one early-warning signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SignalReferences {
+    /// `L_Ek`: LOC reference (data-driven, or assumed, e.g. uniform [0.9, 1]).
+    pub loc: Reference,
+    /// `N_Ek`: nominal reference.
+    pub nominal: Reference,
+}
+
+/// What the monitor says about the current sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum MonitorState {
+    /// The activity gate says the vehicle is not flying (idle, disarmed, settling).
+    Inactive = 0,
+    /// Active, but the windows are still filling after (re)activation or a restart.
+    WarmingUp = 1,
+    /// All detectors report; no forecast.
+    Nominal = 2,
+    /// A time-to-LOC forecast is issued.
+    Forecast = 3,
+    /// The LOC-sensitive (largest) window detects LOC now.
+    Loc = 4,
+    /// Input unusable at this sample (non-finite speeds) or a detector lost its output.
+    Degraded = 5,
+}
+
+impl MonitorState {
+    /// Lower-case name (`inactive`, `warming_up`, `nominal`, `forecast`, `loc`, `degraded`).
+    pub fn name(self) -> &'static str {
+        match self {
+            MonitorState::Inactive => "inactive",
+            MonitorState::WarmingUp => "warming_up",
+            MonitorState::Nominal => "nominal",
+            MonitorState::Forecast => "forecast",
+            MonitorState::Loc => "loc",
+            MonitorState::Degraded => "degraded",
+        }
+    }
+
+    /// From the `u8` code.
+    pub fn from_code(c: u8) -> Option<Self> {
+        Some(match c {
+            0 => MonitorState::Inactive,
+            1 => MonitorState::WarmingUp,
+            2 => MonitorState::Nominal,
+            3 => MonitorState::Forecast,
+            4 => MonitorState::Loc,
+            5 => MonitorState::Degraded,
+            _ => return None,
+        })
+    }
+}
+
+/// Output of one [`Monitor::step`]. Undefined numbers are NaN (never a made-up 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepOutput {
+    /// Index of this sample since construction.
+    pub sample: u64,
+    /// State.
+    pub state: MonitorState,
+    /// Detrended rotor-speed difference of each signal.
+    pub detrended: Vec<f64>,
+    /// `E_k` (AC1) of each signal.
+    pub ews: Vec<f64>,
+    /// Posterior `P(L | E_k,D)`, signal-major: index `k * d + w`.
+    pub posterior: Vec<f64>,
+    /// Aggregate `P(L | E)` per window (eq. 7).
+    pub window_probability: Vec<f64>,
+    /// New detection per window at this sample.
+    pub new_detection: Vec<bool>,
+    /// Active forecast per window.
+    pub active: Vec<bool>,
+    /// Time to LOC, seconds (`Some(0.0)` when LOC is detected now).
+    pub dt_loc_s: Option<f64>,
+    /// The largest window detects LOC at this sample.
+    pub loc_now: bool,
+}
+
+/// The mutable part of a monitor, for snapshots (pickle, fork-the-stream); everything else is
+/// rebuilt from the profile.
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    detrend: Vec<MovingAverageDetrend>,
+    ac1: Vec<Ac1Window>,
+    windows: Vec<SortedWindow>,
+    cascade: Cascade,
+    gate: ActivityGate,
+    aggregates: Vec<Option<f64>>,
+    next_sample: u64,
+    ready: bool,
+    out: StepOutput,
+}
+
+/// C-BeFore monitor for one vehicle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Monitor {
+    config: MonitorConfig,
+    layout: MotorLayout,
+    references: Vec<SignalReferences>,
+    detrend: Vec<MovingAverageDetrend>,
+    ac1: Vec<Ac1Window>,
+    detectors: Vec<BayesianDetector>,
+    cascade: Cascade,
+    gate: ActivityGate,
+    aggregates: Vec<Option<f64>>,
+    next_sample: u64,
+    ready: bool,
+    out: StepOutput,
+}
+
+impl Monitor {
+    /// Builds a monitor; validates the configuration and that there is one
+    /// [`SignalReferences`] per configured signal.
+    pub fn new(
+        config: MonitorConfig,
+        layout: MotorLayout,
+        references: Vec<SignalReferences>,
+    ) -> Result<Self> {
+        config.validate()?;
+        if references.len() != config.signals.len() {
+            return Err(crate::error::invalid(
+                "references",
+                references.len(),
+                &alloc::format!("one per signal ({})", config.signals.len()),
+            ));
+        }
+        for r in &references {
+            r.loc.validate()?;
+            r.nominal.validate()?;
+        }
+        let k = config.signals.len();
+        let d = config.detector_windows.len();
+        let detrend = config
+            .signals
+            .iter()
+            .map(|s| MovingAverageDetrend::new(s.detrend_window))
+            .collect::<Result<Vec<_>>>()?;
+        let ac1 = config
+            .signals
+            .iter()
+            .map(|s| Ac1Window::new(s.ac1_window))
+            .collect::<Result<Vec<_>>>()?;
+        let mut detectors = Vec::with_capacity(k * d);
+        for r in &references {
+            for &win in &config.detector_windows {
+                let min_valid = libm::ceil(config.min_valid_fraction * win as f64) as usize;
+                detectors.push(BayesianDetector::new(win, min_valid, &r.loc, &r.nominal));
+            }
+        }
+        let cascade = Cascade::new(&config.detector_windows, config.threshold)?;
+        let gate = ActivityGate::new(config.gate, config.sample_rate_hz);
+        let out = StepOutput {
+            sample: 0,
+            state: MonitorState::Inactive,
+            detrended: vec![f64::NAN; k],
+            ews: vec![f64::NAN; k],
+            posterior: vec![f64::NAN; k * d],
+            window_probability: vec![f64::NAN; d],
+            new_detection: vec![false; d],
+            active: vec![false; d],
+            dt_loc_s: None,
+            loc_now: false,
+        };
+        Ok(Self {
+            config,
+            layout,
+            references,
+            detrend,
+            ac1,
+            detectors,
+            cascade,
+            gate,
+            aggregates: vec![None; d],
+            next_sample: 0,
+            ready: false,
+            out,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MonitorConfig {
+        &self.config
+    }
+
+    /// The motor layout.
+    pub fn layout(&self) -> &MotorLayout {
+        &self.layout
+    }
+
+    /// The references, one per signal.
+    pub fn references(&self) -> &[SignalReferences] {
+        &self.references
+    }
+
+    /// The last output.
+    pub fn output(&self) -> &StepOutput {
+        &self.out
+    }
+
+    /// Number of signals K.
+    pub fn signal_count(&self) -> usize {
+        self.config.signals.len()
+    }
+
+    /// Number of detector windows d.
+    pub fn window_count(&self) -> usize {
+        self.config.detector_windows.len()
+    }
+
+    /// Feeds one sample of rotor speeds (ESC order of the layout, any unit) with the caller's
+    /// armed flag (`None` = unknown). Errors only on a wrong number of speeds, in which case
+    /// the monitor's state is unchanged.
+    pub fn step(&mut self, speeds: &[f64], armed: Option<bool>) -> Result<&StepOutput> {
+        let signals = self.layout.signals(speeds)?;
+        let i = self.next_sample;
+        self.next_sample += 1;
+        self.out.sample = i;
+        let finite = speeds.iter().all(|v| v.is_finite());
+        let mean_abs = if finite {
+            speeds.iter().map(|v| v.abs()).sum::<f64>() / speeds.len() as f64
+        } else {
+            f64::NAN
+        };
+        match self.gate.step(mean_abs, armed) {
+            GateEvent::Inactive | GateEvent::Settling => {
+                self.clear_outputs();
+                self.out.state = MonitorState::Inactive;
+                return Ok(&self.out);
+            }
+            GateEvent::Activated => self.restart_windows(),
+            GateEvent::Active => {}
+        }
+        let d = self.config.detector_windows.len();
+        for (k, spec) in self.config.signals.iter().enumerate() {
+            let x = spec.signal.pick(&signals);
+            let detrended = self.detrend[k].step(x);
+            let e = self.ac1[k].step(detrended);
+            self.out.detrended[k] = detrended;
+            self.out.ews[k] = e;
+            let refs = &self.references[k];
+            for w in 0..d {
+                let idx = k * d + w;
+                let o = self.detectors[idx].step(e, &refs.loc, &refs.nominal);
+                self.out.posterior[idx] = o.map_or(f64::NAN, |o| o.posterior);
+            }
+        }
+        let kf = self.config.signals.len() as f64;
+        let mut all = true;
+        let mut any = false;
+        for w in 0..d {
+            let mut sum = 0.0;
+            let mut complete = true;
+            for k in 0..self.config.signals.len() {
+                let p = self.out.posterior[k * d + w];
+                if p.is_nan() {
+                    complete = false;
+                } else {
+                    sum += p;
+                }
+            }
+            let agg = if complete { Some(sum / kf) } else { None };
+            self.aggregates[w] = agg;
+            self.out.window_probability[w] = agg.unwrap_or(f64::NAN);
+            all &= complete;
+            any |= complete;
+        }
+        if all {
+            self.ready = true;
+        }
+        if !self.ready || !any {
+            self.out.new_detection.iter_mut().for_each(|v| *v = false);
+            self.out.active.iter_mut().for_each(|v| *v = false);
+            self.out.dt_loc_s = None;
+            self.out.loc_now = false;
+            self.out.state = if self.ready {
+                MonitorState::Degraded
+            } else {
+                MonitorState::WarmingUp
+            };
+            return Ok(&self.out);
+        }
+        let c = self.cascade.step(i, &self.aggregates);
+        self.out.new_detection.copy_from_slice(&c.new_detection);
+        self.out.active.copy_from_slice(&c.active);
+        self.out.loc_now = c.loc_now;
+        self.out.dt_loc_s = c.dt_loc_samples.map(|s| s / self.config.sample_rate_hz);
+        self.out.state = if !finite || !all {
+            MonitorState::Degraded
+        } else if c.loc_now {
+            MonitorState::Loc
+        } else if c.dt_loc_samples.is_some() {
+            MonitorState::Forecast
+        } else {
+            MonitorState::Nominal
+        };
+        Ok(&self.out)
+    }
+
+    fn clear_outputs(&mut self) {
+        let o = &mut self.out;
+        o.detrended.iter_mut().for_each(|v| *v = f64::NAN);
+        o.ews.iter_mut().for_each(|v| *v = f64::NAN);
+        o.posterior.iter_mut().for_each(|v| *v = f64::NAN);
+        o.window_probability.iter_mut().for_each(|v| *v = f64::NAN);
+        o.new_detection.iter_mut().for_each(|v| *v = false);
+        o.active.iter_mut().for_each(|v| *v = false);
+        o.dt_loc_s = None;
+        o.loc_now = false;
+    }
+
+    fn restart_windows(&mut self) {
+        self.detrend.iter_mut().for_each(|d| d.reset());
+        self.ac1.iter_mut().for_each(|a| a.reset());
+        self.detectors.iter_mut().for_each(|d| d.reset());
+        self.cascade.reset();
+        self.aggregates.iter_mut().for_each(|a| *a = None);
+        self.ready = false;
+    }
+
+    /// Restarts every window and the activity gate (e.g. after a telemetry gap): the next
+    /// samples settle and warm up again. The sample counter keeps counting.
+    pub fn restart(&mut self) {
+        self.restart_windows();
+        self.gate.reset();
+        self.clear_outputs();
+        self.out.state = MonitorState::Inactive;
+    }
+
+    /// Back to the state right after construction.
+    pub fn reset(&mut self) {
+        self.restart();
+        self.next_sample = 0;
+        self.out.sample = 0;
+    }
+
+    /// Serialises the mutable state (windows, cascade, gate, counters) bit-exactly, NaN
+    /// payloads included. Restore it with [`Monitor::restore_state`] on a monitor built from
+    /// the same profile.
+    pub fn to_state_bytes(&self) -> Result<Vec<u8>> {
+        let snap = Snapshot {
+            detrend: self.detrend.clone(),
+            ac1: self.ac1.clone(),
+            windows: self.detectors.iter().map(|d| d.window().clone()).collect(),
+            cascade: self.cascade.clone(),
+            gate: self.gate.clone(),
+            aggregates: self.aggregates.clone(),
+            next_sample: self.next_sample,
+            ready: self.ready,
+            out: self.out.clone(),
+        };
+        postcard::to_allocvec(&snap).map_err(|e| Error::State(alloc::format!("{e}")))
+    }
+
+    /// Restores a state written by [`Monitor::to_state_bytes`] of a monitor with the same
+    /// configuration. Every size and internal invariant is checked, so corrupt bytes give an
+    /// error, never a panic later; on error the monitor is unchanged.
+    pub fn restore_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let snap: Snapshot =
+            postcard::from_bytes(bytes).map_err(|e| Error::State(alloc::format!("{e}")))?;
+        let bad = |what: &str| {
+            Err(Error::State(alloc::format!(
+                "{what} does not match the profile"
+            )))
+        };
+        let k = self.config.signals.len();
+        let d = self.config.detector_windows.len();
+        if snap.detrend.len() != k
+            || snap.ac1.len() != k
+            || snap.windows.len() != k * d
+            || snap.aggregates.len() != d
+        {
+            return bad("number of signals or windows");
+        }
+        for (spec, (det, ac)) in self
+            .config
+            .signals
+            .iter()
+            .zip(snap.detrend.iter().zip(&snap.ac1))
+        {
+            if det.window() != spec.detrend_window
+                || ac.window() != spec.ac1_window
+                || !det.is_consistent()
+                || !ac.is_consistent()
+            {
+                return bad("a signal window");
+            }
+        }
+        for (i, w) in snap.windows.iter().enumerate() {
+            if w.capacity() != self.config.detector_windows[i % d] || !w.is_consistent() {
+                return bad("a detector window");
+            }
+        }
+        if !snap
+            .cascade
+            .is_consistent_with(&self.config.detector_windows)
+        {
+            return bad("the cascade");
+        }
+        let o = &snap.out;
+        if o.detrended.len() != k
+            || o.ews.len() != k
+            || o.posterior.len() != k * d
+            || o.window_probability.len() != d
+            || o.new_detection.len() != d
+            || o.active.len() != d
+        {
+            return bad("the output");
+        }
+        self.detrend = snap.detrend;
+        self.ac1 = snap.ac1;
+        for (det, w) in self.detectors.iter_mut().zip(snap.windows) {
+            det.set_window(w);
+        }
+        self.cascade = snap.cascade;
+        self.gate = snap.gate;
+        self.aggregates = snap.aggregates;
+        self.next_sample = snap.next_sample;
+        self.ready = snap.ready;
+        self.out = snap.out;
+        Ok(())
+    }
+}

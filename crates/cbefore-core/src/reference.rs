@@ -1,0 +1,633 @@
+//! Reference distributions of `E_k` (nominal `N_Ek`, LOC `L_Ek`) and the exact 1-Wasserstein
+//! distance between one of them and the empirical distribution of a detector window.
+//!
+//! Every reference is described by its left-continuous quantile function `Q`, its integral
+//! `I(u) = int_0^u Q`, and its CDF `F`. For a sorted window `x_(1) <= ... <= x_(n)`,
+//! `W1 = sum_j int_{(j-1)/n}^{j/n} |x_(j) - Q(u)| du`, and each term is exact in closed form:
+//! `|x/n - (I(u1) - I(u0))|` when `x` lies outside `[Q(u0), Q(u1)]`, otherwise
+//! `x (2G - u0 - u1) + I(u0) + I(u1) - 2 I(G)` with `G = F(x)`. A [`W1Table`] caches
+//! `Q(j/n)` and `I(j/n)` for one window length so a detector pays O(n) cheap operations per
+//! sample; the rare "inside" ranks need one CDF evaluation each.
+//!
+//! The semantics equal `scipy.stats.wasserstein_distance(window, samples)` for an empirical
+//! reference; uniform and normal references are exact (not sampled).
+
+use alloc::format;
+use alloc::string::ToString;
+use alloc::vec::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+const SQRT_2: f64 = core::f64::consts::SQRT_2;
+const SQRT_2PI: f64 = 2.506_628_274_631_000_7;
+
+fn norm_cdf(z: f64) -> f64 {
+    0.5 * libm::erfc(-z / SQRT_2)
+}
+
+fn norm_pdf(z: f64) -> f64 {
+    libm::exp(-0.5 * z * z) / SQRT_2PI
+}
+
+/// Inverse standard normal CDF: Acklam's rational approximation refined by one Halley step
+/// (relative error ~1e-15 over (0, 1)).
+fn norm_ppf(p: f64) -> f64 {
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let plow = 0.02425;
+    let x = if p < plow {
+        let q = libm::sqrt(-2.0 * libm::log(p));
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - plow {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        let q = libm::sqrt(-2.0 * libm::log(1.0 - p));
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    let e = norm_cdf(x) - p;
+    let u = e * SQRT_2PI * libm::exp(0.5 * x * x);
+    x - u / (1.0 + 0.5 * x * u)
+}
+
+/// Compensated (Neumaier) running sums, so prefix sums of long samples stay exact to ~1 ulp.
+fn prefix_sums(sorted: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(sorted.len() + 1);
+    let (mut s, mut c) = (0.0f64, 0.0f64);
+    out.push(0.0);
+    for &v in sorted {
+        let t = s + v;
+        if s.abs() >= v.abs() {
+            c += (s - t) + v;
+        } else {
+            c += (v - t) + s;
+        }
+        s = t;
+        out.push(s + c);
+    }
+    out
+}
+
+/// An empirical reference: sorted samples, each of mass `1/m`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "EmpiricalSerde", into = "EmpiricalSerde")]
+pub struct Empirical {
+    sorted: Vec<f64>,
+    prefix: Vec<f64>,
+    source_count: usize,
+    compression_w1: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct EmpiricalSerde {
+    /// Equal-mass atoms, sorted.
+    atoms: Vec<f64>,
+    /// How many samples the atoms summarise.
+    source_count: usize,
+    /// Exact W1 between the source samples and the atoms (0 when not compressed).
+    compression_w1: f64,
+}
+
+impl TryFrom<EmpiricalSerde> for Empirical {
+    type Error = Error;
+    fn try_from(v: EmpiricalSerde) -> Result<Self> {
+        let mut e = Empirical::from_samples(&v.atoms, None)?;
+        if !v.compression_w1.is_finite() || v.compression_w1 < 0.0 {
+            return Err(Error::Reference {
+                name: "empirical".to_string(),
+                reason: "compression_w1 must be finite and >= 0".to_string(),
+            });
+        }
+        e.source_count = v.source_count.max(e.sorted.len());
+        e.compression_w1 = v.compression_w1;
+        Ok(e)
+    }
+}
+
+impl From<Empirical> for EmpiricalSerde {
+    fn from(v: Empirical) -> Self {
+        EmpiricalSerde {
+            atoms: v.sorted,
+            source_count: v.source_count,
+            compression_w1: v.compression_w1,
+        }
+    }
+}
+
+impl Empirical {
+    /// From samples (NaN/inf rejected; at least one value). With `max_atoms = Some(k)` and more
+    /// than `k` samples, the reference is compressed to `k` equal-mass atoms, atom `i` being the
+    /// mean of the quantile function over `[i/k, (i+1)/k]`; the exact W1 between the samples and
+    /// the atoms is kept in [`Empirical::compression_w1`] and bounds, by the triangle
+    /// inequality, the change compression makes to any detector's distance.
+    pub fn from_samples(samples: &[f64], max_atoms: Option<usize>) -> Result<Self> {
+        if samples.is_empty() {
+            return Err(Error::Reference {
+                name: "empirical".to_string(),
+                reason: "no samples".to_string(),
+            });
+        }
+        if let Some(bad) = samples.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Reference {
+                name: "empirical".to_string(),
+                reason: format!("non-finite sample {bad}"),
+            });
+        }
+        let mut sorted = samples.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let prefix = prefix_sums(&sorted);
+        let full = Empirical {
+            sorted,
+            prefix,
+            source_count: samples.len(),
+            compression_w1: 0.0,
+        };
+        match max_atoms {
+            Some(k) if k == 0 => Err(Error::Reference {
+                name: "empirical".to_string(),
+                reason: "max_atoms must be >= 1".to_string(),
+            }),
+            Some(k) if k < full.sorted.len() => {
+                let kf = k as f64;
+                let atoms: Vec<f64> = (0..k)
+                    .map(|i| {
+                        kf * (full.integrated_quantile((i + 1) as f64 / kf)
+                            - full.integrated_quantile(i as f64 / kf))
+                    })
+                    .collect();
+                let mut c = Empirical {
+                    prefix: prefix_sums(&atoms),
+                    sorted: atoms,
+                    source_count: full.source_count,
+                    compression_w1: 0.0,
+                };
+                c.compression_w1 = w1_sorted_samples(&c.sorted, &full.sorted);
+                Ok(c)
+            }
+            _ => Ok(full),
+        }
+    }
+
+    /// The atoms (sorted).
+    pub fn atoms(&self) -> &[f64] {
+        &self.sorted
+    }
+
+    /// Number of samples the atoms summarise.
+    pub fn source_count(&self) -> usize {
+        self.source_count
+    }
+
+    /// Exact W1 between the original samples and the stored atoms (0 if not compressed).
+    pub fn compression_w1(&self) -> f64 {
+        self.compression_w1
+    }
+
+    fn m(&self) -> f64 {
+        self.sorted.len() as f64
+    }
+
+    fn quantile(&self, u: f64) -> f64 {
+        // Left-continuous: Q(u) = r[ceil(u m) - 1], Q(0) = r[0].
+        let m = self.sorted.len();
+        let k = libm::ceil(u * self.m()) as usize;
+        self.sorted[k.clamp(1, m) - 1]
+    }
+
+    fn integrated_quantile(&self, u: f64) -> f64 {
+        let m = self.sorted.len();
+        let pos = u * self.m();
+        let k = (libm::floor(pos) as usize).min(m);
+        let whole = self.prefix[k] / self.m();
+        if k >= m {
+            whole
+        } else {
+            whole + (u - k as f64 / self.m()) * self.sorted[k]
+        }
+    }
+
+    /// `(F(x), I(F(x)))`, exact: with `k` atoms `<= x`, `F = k/m`, `I = prefix[k]/m`.
+    fn cdf_and_integral(&self, x: f64) -> (f64, f64) {
+        let k = self.sorted.partition_point(|&r| r <= x);
+        (k as f64 / self.m(), self.prefix[k] / self.m())
+    }
+}
+
+/// A reference distribution of an early-warning signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Reference {
+    /// Samples of `E_k` (e.g. over nominal flights, or at the LOC moments of LOC flights).
+    Empirical(Empirical),
+    /// Uniform on `[lo, hi]` (the paper's assumed LOC distribution is `[0.9, 1.0]`).
+    Uniform {
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound (> lo).
+        hi: f64,
+    },
+    /// Normal with mean `mu` and standard deviation `sigma` (> 0).
+    Normal {
+        /// Mean.
+        mu: f64,
+        /// Standard deviation.
+        sigma: f64,
+    },
+}
+
+impl Reference {
+    /// Uniform on `[lo, hi]`, validated.
+    pub fn uniform(lo: f64, hi: f64) -> Result<Self> {
+        let r = Reference::Uniform { lo, hi };
+        r.validate()?;
+        Ok(r)
+    }
+
+    /// Normal(mu, sigma), validated.
+    pub fn normal(mu: f64, sigma: f64) -> Result<Self> {
+        let r = Reference::Normal { mu, sigma };
+        r.validate()?;
+        Ok(r)
+    }
+
+    /// Empirical from samples; see [`Empirical::from_samples`].
+    pub fn empirical(samples: &[f64], max_atoms: Option<usize>) -> Result<Self> {
+        Ok(Reference::Empirical(Empirical::from_samples(
+            samples, max_atoms,
+        )?))
+    }
+
+    /// Checks parameters (finite, ordered, positive spread).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |reason: &str| {
+            Err(Error::Reference {
+                name: self.kind().to_string(),
+                reason: reason.to_string(),
+            })
+        };
+        match *self {
+            Reference::Uniform { lo, hi } => {
+                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                    return bad("uniform needs finite lo < hi");
+                }
+            }
+            Reference::Normal { mu, sigma } => {
+                if !(mu.is_finite() && sigma.is_finite() && sigma > 0.0) {
+                    return bad("normal needs finite mu and sigma > 0");
+                }
+            }
+            Reference::Empirical(ref e) => {
+                if e.sorted.is_empty() {
+                    return bad("no samples");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `empirical`, `uniform` or `normal`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Reference::Empirical(_) => "empirical",
+            Reference::Uniform { .. } => "uniform",
+            Reference::Normal { .. } => "normal",
+        }
+    }
+
+    /// Left-continuous quantile function `Q(u)`, `u` in [0, 1].
+    pub fn quantile(&self, u: f64) -> f64 {
+        match *self {
+            Reference::Empirical(ref e) => e.quantile(u),
+            Reference::Uniform { lo, hi } => lo + (hi - lo) * u,
+            Reference::Normal { mu, sigma } => mu + sigma * norm_ppf(u),
+        }
+    }
+
+    /// `I(u) = int_0^u Q(v) dv`.
+    pub fn integrated_quantile(&self, u: f64) -> f64 {
+        match *self {
+            Reference::Empirical(ref e) => e.integrated_quantile(u),
+            Reference::Uniform { lo, hi } => lo * u + 0.5 * (hi - lo) * u * u,
+            Reference::Normal { mu, sigma } => {
+                if u <= 0.0 {
+                    0.0
+                } else if u >= 1.0 {
+                    mu
+                } else {
+                    mu * u - sigma * norm_pdf(norm_ppf(u))
+                }
+            }
+        }
+    }
+
+    /// `(F(x), I(F(x)))`.
+    fn cdf_and_integral(&self, x: f64) -> (f64, f64) {
+        match *self {
+            Reference::Empirical(ref e) => e.cdf_and_integral(x),
+            Reference::Uniform { lo, hi } => {
+                let g = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+                (g, self.integrated_quantile(g))
+            }
+            Reference::Normal { mu, sigma } => {
+                let z = (x - mu) / sigma;
+                let g = norm_cdf(z);
+                (g, mu * g - sigma * norm_pdf(z))
+            }
+        }
+    }
+
+    /// Mean of the distribution.
+    pub fn mean(&self) -> f64 {
+        self.integrated_quantile(1.0)
+    }
+
+    /// Exact W1 between the empirical distribution of `sorted` (ascending, finite, non-empty)
+    /// and this reference, without a cached table (O(n) quantile evaluations).
+    pub fn w1_to_sorted(&self, sorted: &[f64]) -> f64 {
+        let n = sorted.len();
+        if n == 0 {
+            return f64::NAN;
+        }
+        let nf = n as f64;
+        let mut acc = 0.0;
+        let mut q0 = self.quantile(0.0);
+        let mut i0 = 0.0;
+        for (j, &x) in sorted.iter().enumerate() {
+            let u0 = j as f64 / nf;
+            let u1 = (j + 1) as f64 / nf;
+            let q1 = self.quantile(u1);
+            let i1 = self.integrated_quantile(u1);
+            acc += self.rank_cost(x, u0, u1, q0, q1, i0, i1, nf);
+            q0 = q1;
+            i0 = i1;
+        }
+        acc
+    }
+
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn rank_cost(
+        &self,
+        x: f64,
+        u0: f64,
+        u1: f64,
+        q0: f64,
+        q1: f64,
+        i0: f64,
+        i1: f64,
+        nf: f64,
+    ) -> f64 {
+        let mass = i1 - i0;
+        if x <= q0 {
+            mass - x / nf
+        } else if x >= q1 {
+            x / nf - mass
+        } else {
+            let (g, ig) = self.cdf_and_integral(x);
+            let g_c = g.clamp(u0, u1);
+            // Clamping G keeps I(G) consistent only when G was inside; recompute then.
+            let ig = if g_c == g {
+                ig
+            } else {
+                self.integrated_quantile(g_c)
+            };
+            (x * (2.0 * g_c - u0 - u1) + i0 + i1 - 2.0 * ig).max(0.0)
+        }
+    }
+}
+
+/// `Q(j/n)` and `I(j/n)` for `j = 0..=n` of one reference: makes [`Reference::w1_to_sorted`]
+/// a table walk for windows of exactly `n` values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct W1Table {
+    q: Vec<f64>,
+    i: Vec<f64>,
+}
+
+impl W1Table {
+    /// Table for windows of `n >= 1` values.
+    pub fn new(reference: &Reference, n: usize) -> Self {
+        let nf = n as f64;
+        let q = (0..=n).map(|j| reference.quantile(j as f64 / nf)).collect();
+        let i = (0..=n)
+            .map(|j| reference.integrated_quantile(j as f64 / nf))
+            .collect();
+        Self { q, i }
+    }
+
+    /// Window length the table is for.
+    pub fn len(&self) -> usize {
+        self.q.len() - 1
+    }
+
+    /// Never true (a table covers at least one rank).
+    pub fn is_empty(&self) -> bool {
+        self.q.len() <= 1
+    }
+
+    /// Exact W1 between `sorted` (length must equal [`W1Table::len`]) and `reference`
+    /// (the one the table was built from); falls back to the table-free path otherwise.
+    pub fn w1(&self, reference: &Reference, sorted: &[f64]) -> f64 {
+        let n = sorted.len();
+        if n != self.len() {
+            return reference.w1_to_sorted(sorted);
+        }
+        let nf = n as f64;
+        let mut acc = 0.0;
+        for (j, &x) in sorted.iter().enumerate() {
+            let (q0, q1) = (self.q[j], self.q[j + 1]);
+            let (i0, i1) = (self.i[j], self.i[j + 1]);
+            let mass = i1 - i0;
+            acc += if x <= q0 {
+                mass - x / nf
+            } else if x >= q1 {
+                x / nf - mass
+            } else {
+                reference.rank_cost(x, j as f64 / nf, (j + 1) as f64 / nf, q0, q1, i0, i1, nf)
+            };
+        }
+        acc
+    }
+}
+
+/// W1 between two sorted, finite, non-empty samples (`scipy.stats.wasserstein_distance`
+/// semantics): the integral of `|F_u - F_v|` over the merged support.
+pub fn w1_sorted_samples(u: &[f64], v: &[f64]) -> f64 {
+    if u.is_empty() || v.is_empty() {
+        return f64::NAN;
+    }
+    let (nu, nv) = (u.len() as f64, v.len() as f64);
+    let (mut i, mut j) = (0usize, 0usize);
+    let mut prev = if u[0] < v[0] { u[0] } else { v[0] };
+    let mut acc = 0.0;
+    while i < u.len() || j < v.len() {
+        let next = match (u.get(i), v.get(j)) {
+            (Some(&a), Some(&b)) => a.min(b),
+            (Some(&a), None) => a,
+            (None, Some(&b)) => b,
+            (None, None) => break,
+        };
+        acc += (i as f64 / nu - j as f64 / nv).abs() * (next - prev);
+        while i < u.len() && u[i] <= next {
+            i += 1;
+        }
+        while j < v.len() && v[j] <= next {
+            j += 1;
+        }
+        prev = next;
+    }
+    acc
+}
+
+/// W1 between two unsorted samples; NaN if either is empty or holds a non-finite value.
+pub fn wasserstein_1d(u: &[f64], v: &[f64]) -> f64 {
+    if u.is_empty() || v.is_empty() || u.iter().chain(v).any(|x| !x.is_finite()) {
+        return f64::NAN;
+    }
+    let mut a = u.to_vec();
+    let mut b = v.to_vec();
+    a.sort_by(f64::total_cmp);
+    b.sort_by(f64::total_cmp);
+    w1_sorted_samples(&a, &b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+        v.sort_by(f64::total_cmp);
+        v
+    }
+
+    #[test]
+    fn hand_computed_w1() {
+        // Window {0, 1} vs uniform[0, 1]: int_0^1/2 |0 - u| + int_1/2^1 |1 - u| = 1/8 + 1/8.
+        let r = Reference::uniform(0.0, 1.0).unwrap();
+        assert!((r.w1_to_sorted(&[0.0, 1.0]) - 0.25).abs() < 1e-15);
+        // Point window at 0.95 vs the paper's U[0.9, 1]: mean |0.95 - U| = 0.025.
+        let r = Reference::uniform(0.9, 1.0).unwrap();
+        assert!((r.w1_to_sorted(&[0.95]) - 0.025).abs() < 1e-15);
+        // Two samples: {0, 2} vs {1}: 1.
+        assert_eq!(wasserstein_1d(&[0.0, 2.0], &[1.0]), 1.0);
+    }
+
+    #[test]
+    fn normal_ppf_roundtrip() {
+        for &p in &[1e-12, 1e-6, 0.01, 0.3, 0.5, 0.77, 0.99, 1.0 - 1e-9] {
+            let x = norm_ppf(p);
+            assert!((norm_cdf(x) - p).abs() <= 1e-14 * p.max(1e-3), "{p}");
+        }
+    }
+
+    #[test]
+    fn normal_w1_matches_numeric_integral() {
+        let r = Reference::normal(0.4, 0.15).unwrap();
+        let w = sorted(alloc::vec![0.1, 0.35, 0.5, 0.52, 0.9, 0.95]);
+        // Integrate |F_w - F_r| on a fine grid.
+        let (a, b, steps) = (-1.5, 2.5, 400_000);
+        let h = (b - a) / steps as f64;
+        let mut acc = 0.0;
+        for s in 0..steps {
+            let x = a + (s as f64 + 0.5) * h;
+            let fw = w.partition_point(|&v| v <= x) as f64 / w.len() as f64;
+            acc += (fw - norm_cdf((x - 0.4) / 0.15)).abs() * h;
+        }
+        let got = r.w1_to_sorted(&w);
+        assert!((got - acc).abs() < 1e-8, "{got} vs {acc}");
+    }
+
+    proptest! {
+        #[test]
+        fn empirical_reference_equals_sample_merge(
+            a in proptest::collection::vec(-1.0f64..1.0, 1..60),
+            b in proptest::collection::vec(-1.0f64..1.0, 1..200),
+            ties in 0usize..5,
+        ) {
+            let mut a = a;
+            for t in 0..ties.min(a.len()) { a[t] = b[t % b.len()]; }
+            let r = Reference::empirical(&b, None).unwrap();
+            let sa = sorted(a.clone());
+            let want = wasserstein_1d(&a, &b);
+            let got = r.w1_to_sorted(&sa);
+            prop_assert!((got - want).abs() < 1e-12, "{} vs {}", got, want);
+            let table = W1Table::new(&r, sa.len());
+            prop_assert!((table.w1(&r, &sa) - want).abs() < 1e-12);
+        }
+
+        #[test]
+        fn uniform_matches_dense_sample(a in proptest::collection::vec(0.5f64..1.2, 1..50)) {
+            let r = Reference::uniform(0.9, 1.0).unwrap();
+            // A dense midpoint sample of U[0.9, 1] converges to the exact distance at O(1/m).
+            let m = 20_000;
+            let dense: Vec<f64> = (0..m).map(|k| 0.9 + 0.1 * (k as f64 + 0.5) / m as f64).collect();
+            let want = wasserstein_1d(&a, &dense);
+            let got = r.w1_to_sorted(&sorted(a));
+            prop_assert!((got - want).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn compression_error_is_bounded_and_exact() {
+        let samples: Vec<f64> = (0..10_000)
+            .map(|k| libm::sin(k as f64 * 0.7311) * 0.8)
+            .collect();
+        let c = Empirical::from_samples(&samples, Some(500)).unwrap();
+        assert_eq!(c.atoms().len(), 500);
+        assert_eq!(c.source_count(), 10_000);
+        assert!(c.compression_w1() > 0.0 && c.compression_w1() < 1.6 / 500.0);
+        let full = Reference::empirical(&samples, None).unwrap();
+        let comp = Reference::Empirical(c.clone());
+        let w = sorted(alloc::vec![0.1, 0.2, 0.95, -0.3]);
+        assert!(
+            (full.w1_to_sorted(&w) - comp.w1_to_sorted(&w)).abs() <= c.compression_w1() + 1e-15
+        );
+    }
+
+    #[test]
+    fn invalid_references_rejected() {
+        assert!(Reference::uniform(1.0, 1.0).is_err());
+        assert!(Reference::normal(0.0, 0.0).is_err());
+        assert!(Reference::empirical(&[], None).is_err());
+        assert!(Reference::empirical(&[f64::NAN], None).is_err());
+    }
+}

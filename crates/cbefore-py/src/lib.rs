@@ -1,0 +1,29 @@
+//! `cbefore._core`: Python bindings of `cbefore-core`. Bindings only: every computation lives
+//! in the core; this crate converts types, maps errors (`errors.rs`) and releases the GIL in
+//! batch calls.
+#![forbid(unsafe_code)]
+
+mod errors;
+mod functions;
+mod monitor;
+mod profile;
+
+use pyo3::prelude::*;
+
+/// The native module.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("PRESETS", cbefore_core::PRESETS.to_vec())?;
+    m.add("BUILTIN_LAYOUTS", cbefore_core::BUILTIN_LAYOUTS.to_vec())?;
+    m.add("PROFILE_VERSION", cbefore_core::PROFILE_VERSION)?;
+    m.add_class::<profile::Reference>()?;
+    m.add_class::<profile::MotorLayout>()?;
+    m.add_class::<profile::Profile>()?;
+    m.add_class::<monitor::StepResult>()?;
+    m.add_class::<monitor::RunResult>()?;
+    m.add_class::<monitor::Monitor>()?;
+    m.add_class::<monitor::StreamMonitor>()?;
+    functions::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,500 @@
+//! Python classes for reference distributions, motor layouts and profiles.
+
+use std::collections::HashMap;
+
+use cbefore_core as core_;
+use numpy::PyReadonlyArray1;
+use pyo3::prelude::*;
+
+use crate::errors::{config_error, IntoPy};
+
+/// A reference distribution of an early-warning signal.
+#[pyclass(module = "cbefore._core", frozen, from_py_object)]
+#[derive(Clone)]
+pub struct Reference {
+    pub(crate) inner: core_::Reference,
+}
+
+#[pymethods]
+impl Reference {
+    /// Empirical reference from samples (compressed to `max_atoms` equal-mass atoms when given).
+    #[staticmethod]
+    #[pyo3(signature = (samples, max_atoms=None))]
+    fn empirical(samples: PyReadonlyArray1<'_, f64>, max_atoms: Option<usize>) -> PyResult<Self> {
+        let s = samples
+            .as_slice()
+            .map_err(|e| config_error(e.to_string()))?;
+        Ok(Self {
+            inner: core_::Reference::empirical(s, max_atoms).py()?,
+        })
+    }
+
+    /// Uniform on [lo, hi].
+    #[staticmethod]
+    fn uniform(lo: f64, hi: f64) -> PyResult<Self> {
+        Ok(Self {
+            inner: core_::Reference::uniform(lo, hi).py()?,
+        })
+    }
+
+    /// Normal(mu, sigma).
+    #[staticmethod]
+    fn normal(mu: f64, sigma: f64) -> PyResult<Self> {
+        Ok(Self {
+            inner: core_::Reference::normal(mu, sigma).py()?,
+        })
+    }
+
+    /// `empirical`, `uniform` or `normal`.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.kind()
+    }
+
+    /// Mean of the distribution.
+    #[getter]
+    fn mean(&self) -> f64 {
+        self.inner.mean()
+    }
+
+    /// Atoms of an empirical reference (None otherwise).
+    #[getter]
+    fn atoms(&self) -> Option<Vec<f64>> {
+        match &self.inner {
+            core_::Reference::Empirical(e) => Some(e.atoms().to_vec()),
+            _ => None,
+        }
+    }
+
+    /// Exact W1 between the original samples and the stored atoms (0 when not compressed).
+    #[getter]
+    fn compression_w1(&self) -> f64 {
+        match &self.inner {
+            core_::Reference::Empirical(e) => e.compression_w1(),
+            _ => 0.0,
+        }
+    }
+
+    /// Left-continuous quantile function at `u` in [0, 1].
+    fn quantile(&self, u: f64) -> PyResult<f64> {
+        if !(0.0..=1.0).contains(&u) {
+            return Err(config_error(format!("u = {u} outside [0, 1]")));
+        }
+        Ok(self.inner.quantile(u))
+    }
+
+    /// Exact 1-Wasserstein distance between the empirical distribution of `values` and this
+    /// reference. NaN values are left out; NaN when none remain.
+    fn distance(&self, values: PyReadonlyArray1<'_, f64>) -> f64 {
+        let mut v: Vec<f64> = values
+            .as_array()
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        self.inner.w1_to_sorted(&v)
+    }
+
+    fn __repr__(&self) -> String {
+        match &self.inner {
+            core_::Reference::Empirical(e) => {
+                format!(
+                    "Reference.empirical(<{} atoms of {} samples>)",
+                    e.atoms().len(),
+                    e.source_count()
+                )
+            }
+            core_::Reference::Uniform { lo, hi } => format!("Reference.uniform({lo}, {hi})"),
+            core_::Reference::Normal { mu, sigma } => format!("Reference.normal({mu}, {sigma})"),
+        }
+    }
+}
+
+/// A motor layout: ESC index -> position and spin.
+#[pyclass(module = "cbefore._core", frozen, from_py_object)]
+#[derive(Clone)]
+pub struct MotorLayout {
+    pub(crate) inner: core_::MotorLayout,
+}
+
+#[pymethods]
+impl MotorLayout {
+    /// A built-in layout by name (see `BUILTIN_LAYOUTS`).
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: core_::MotorLayout::builtin(name).py()?,
+        })
+    }
+
+    /// A generic layout: one `(x_forward, y_right, spin)` per ESC, spin `"cw"` or `"ccw"`.
+    #[new]
+    fn new(name: &str, motors: Vec<(f64, f64, String)>) -> PyResult<Self> {
+        let motors = motors
+            .into_iter()
+            .map(|(x, y, s)| {
+                let spin = match s.to_ascii_lowercase().as_str() {
+                    "cw" => Ok(core_::Spin::Cw),
+                    "ccw" => Ok(core_::Spin::Ccw),
+                    _ => Err(config_error(format!("spin `{s}`: expected `cw` or `ccw`"))),
+                }?;
+                Ok(core_::Motor { x, y, spin })
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(Self {
+            inner: core_::MotorLayout::new(name, motors).py()?,
+        })
+    }
+
+    /// Layout name.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name().to_string()
+    }
+
+    /// Number of motors.
+    #[getter]
+    fn motor_count(&self) -> usize {
+        self.inner.motor_count()
+    }
+
+    /// `(x, y, spin)` per ESC.
+    #[getter]
+    fn motors(&self) -> Vec<(f64, f64, &'static str)> {
+        self.inner
+            .motors()
+            .iter()
+            .map(|m| {
+                (
+                    m.x,
+                    m.y,
+                    if m.spin == core_::Spin::Cw {
+                        "cw"
+                    } else {
+                        "ccw"
+                    },
+                )
+            })
+            .collect()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "MotorLayout('{}', {} motors)",
+            self.inner.name(),
+            self.inner.motor_count()
+        )
+    }
+}
+
+/// A reference given as a Reference, samples, or a per-signal mapping of either.
+#[derive(FromPyObject)]
+pub enum RefArg<'py> {
+    /// One reference for every signal.
+    Ref(Reference),
+    /// Per signal (`u_p`, `u_q`, `u_r` or a full label).
+    Map(HashMap<String, RefOne<'py>>),
+    /// Samples for every signal.
+    Samples(PyReadonlyArray1<'py, f64>),
+}
+
+/// One signal's reference.
+#[derive(FromPyObject)]
+pub enum RefOne<'py> {
+    /// A Reference.
+    Ref(Reference),
+    /// Samples.
+    Samples(PyReadonlyArray1<'py, f64>),
+}
+
+fn samples_ref(
+    a: &PyReadonlyArray1<'_, f64>,
+    max_atoms: Option<usize>,
+) -> PyResult<core_::Reference> {
+    let v: Vec<f64> = a
+        .as_array()
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .collect();
+    core_::Reference::empirical(&v, max_atoms).py()
+}
+
+fn resolve(
+    arg: Option<RefArg<'_>>,
+    specs: &[core_::EwsSpec],
+    what: &str,
+    max_atoms: Option<usize>,
+    default: Option<&core_::Reference>,
+) -> PyResult<Vec<core_::Reference>> {
+    match arg {
+        None => match default {
+            Some(d) => Ok(vec![d.clone(); specs.len()]),
+            None => Err(config_error(format!("`{what}` reference is required"))),
+        },
+        Some(RefArg::Ref(r)) => Ok(vec![r.inner; specs.len()]),
+        Some(RefArg::Samples(a)) => {
+            let r = samples_ref(&a, max_atoms)?;
+            Ok(vec![r; specs.len()])
+        }
+        Some(RefArg::Map(m)) => {
+            for key in m.keys() {
+                if !specs
+                    .iter()
+                    .any(|s| s.label() == *key || s.signal.name() == key)
+                {
+                    return Err(config_error(format!(
+                        "`{what}` has an entry `{key}` for no configured signal"
+                    )));
+                }
+            }
+            specs
+                .iter()
+                .map(|s| {
+                    let one = m.get(&s.label()).or_else(|| m.get(s.signal.name()));
+                    match one {
+                        Some(RefOne::Ref(r)) => Ok(r.inner.clone()),
+                        Some(RefOne::Samples(a)) => samples_ref(a, max_atoms),
+                        None => match default {
+                            Some(d) => Ok(d.clone()),
+                            None => Err(config_error(format!(
+                                "`{what}` has no entry for signal `{}`",
+                                s.label()
+                            ))),
+                        },
+                    }
+                })
+                .collect()
+        }
+    }
+}
+
+/// Configuration + layout + references: everything a monitor needs, as a versioned JSON file.
+#[pyclass(module = "cbefore._core", frozen, from_py_object)]
+#[derive(Clone)]
+pub struct Profile {
+    pub(crate) inner: core_::Profile,
+}
+
+#[pymethods]
+impl Profile {
+    /// A profile from one of the paper's presets (Table 3).
+    ///
+    /// `nominal` is required (a Reference, samples of E_k, or a per-signal mapping); `loc`
+    /// defaults to the paper's assumed uniform [0.9, 1.0]. `rate_hz` rescales every window to
+    /// another telemetry rate, keeping its duration. Keyword overrides change single fields.
+    #[staticmethod]
+    #[pyo3(signature = (preset, *, layout, nominal, loc=None, rate_hz=None, name=None,
+        threshold=None, detector_windows=None, detrend_window=None, ac1_window=None,
+        idle_speed=None, settle_time_s=None, use_armed_flag=None, min_valid_fraction=None,
+        max_atoms=Some(1000), provenance=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_preset(
+        preset: &str,
+        layout: &Bound<'_, PyAny>,
+        nominal: RefArg<'_>,
+        loc: Option<RefArg<'_>>,
+        rate_hz: Option<f64>,
+        name: Option<String>,
+        threshold: Option<f64>,
+        detector_windows: Option<Vec<usize>>,
+        detrend_window: Option<usize>,
+        ac1_window: Option<usize>,
+        idle_speed: Option<f64>,
+        settle_time_s: Option<f64>,
+        use_armed_flag: Option<bool>,
+        min_valid_fraction: Option<f64>,
+        max_atoms: Option<usize>,
+        provenance: Option<String>,
+    ) -> PyResult<Self> {
+        let layout = extract_layout(layout)?;
+        let mut config = core_::MonitorConfig::preset(preset).py()?;
+        if let Some(r) = rate_hz {
+            config = config.at_rate(r).py()?;
+        }
+        if let Some(t) = threshold {
+            config.threshold = t;
+        }
+        if let Some(w) = detector_windows {
+            config.detector_windows = w;
+        }
+        for s in config.signals.iter_mut() {
+            if let Some(w) = detrend_window {
+                s.detrend_window = w;
+            }
+            if let Some(w) = ac1_window {
+                s.ac1_window = w;
+            }
+        }
+        if let Some(v) = idle_speed {
+            config.gate.idle_speed = v;
+        }
+        if let Some(v) = settle_time_s {
+            config.gate.settle_time_s = v;
+        }
+        if let Some(v) = use_armed_flag {
+            config.gate.use_armed_flag = v;
+        }
+        if let Some(v) = min_valid_fraction {
+            config.min_valid_fraction = v;
+        }
+        config.validate().py()?;
+        let assumed = core_::Reference::uniform(0.9, 1.0).py()?;
+        let noms = resolve(Some(nominal), &config.signals, "nominal", max_atoms, None)?;
+        let locs = resolve(loc, &config.signals, "loc", max_atoms, Some(&assumed))?;
+        let refs = locs
+            .into_iter()
+            .zip(noms)
+            .map(|(loc, nominal)| core_::SignalReferences { loc, nominal })
+            .collect();
+        let mut p = core_::Profile::new(
+            &name.unwrap_or_else(|| preset.to_string()),
+            config,
+            layout,
+            refs,
+        )
+        .py()?;
+        p.provenance = provenance.unwrap_or_default();
+        Ok(Self { inner: p })
+    }
+
+    /// Parses and validates a JSON profile document.
+    #[staticmethod]
+    fn from_json(text: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: core_::Profile::from_json(text).py()?,
+        })
+    }
+
+    /// The profile as pretty JSON (bit-exact round trip).
+    fn to_json(&self) -> PyResult<String> {
+        self.inner.to_json().py()
+    }
+
+    /// Profile name.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+
+    /// Provenance text.
+    #[getter]
+    fn provenance(&self) -> String {
+        self.inner.provenance.clone()
+    }
+
+    /// Sample rate, Hz.
+    #[getter]
+    fn sample_rate_hz(&self) -> f64 {
+        self.inner.config.sample_rate_hz
+    }
+
+    /// Detector windows, samples.
+    #[getter]
+    fn detector_windows(&self) -> Vec<usize> {
+        self.inner.config.detector_windows.clone()
+    }
+
+    /// Threshold lambda.
+    #[getter]
+    fn threshold(&self) -> f64 {
+        self.inner.config.threshold
+    }
+
+    /// Signal labels (`u_p/ma25/ac50`, ...).
+    #[getter]
+    fn signals(&self) -> Vec<String> {
+        self.inner
+            .config
+            .signals
+            .iter()
+            .map(|s| s.label())
+            .collect()
+    }
+
+    /// `(signal, detrend_window, ac1_window)` per signal.
+    #[getter]
+    fn ews_specs(&self) -> Vec<(&'static str, usize, usize)> {
+        self.inner
+            .config
+            .signals
+            .iter()
+            .map(|s| (s.signal.name(), s.detrend_window, s.ac1_window))
+            .collect()
+    }
+
+    /// Samples from activation until every detector reports.
+    #[getter]
+    fn warmup_samples(&self) -> usize {
+        self.inner.config.warmup_samples()
+    }
+
+    /// Gate settings `(idle_speed, settle_time_s, use_armed_flag)`.
+    #[getter]
+    fn gate(&self) -> (f64, f64, bool) {
+        let g = self.inner.config.gate;
+        (g.idle_speed, g.settle_time_s, g.use_armed_flag)
+    }
+
+    /// The motor layout.
+    #[getter]
+    fn layout(&self) -> MotorLayout {
+        MotorLayout {
+            inner: self.inner.layout.clone(),
+        }
+    }
+
+    /// `(loc, nominal)` references per signal.
+    #[getter]
+    fn references(&self) -> Vec<(Reference, Reference)> {
+        self.inner
+            .references
+            .iter()
+            .map(|r| {
+                (
+                    Reference {
+                        inner: r.loc.clone(),
+                    },
+                    Reference {
+                        inner: r.nominal.clone(),
+                    },
+                )
+            })
+            .collect()
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Profile('{}', {} Hz, layout={}, windows={:?}, threshold={})",
+            self.inner.name,
+            self.inner.config.sample_rate_hz,
+            self.inner.layout.name(),
+            self.inner.config.detector_windows,
+            self.inner.config.threshold
+        )
+    }
+
+    fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
+        let py = slf.py();
+        let ctor = py.get_type::<Profile>().getattr("from_json")?.unbind();
+        Ok((ctor, (slf.get().inner.to_json().py()?,)))
+    }
+}
+
+/// A layout given as a MotorLayout or a built-in name.
+pub fn extract_layout(obj: &Bound<'_, PyAny>) -> PyResult<core_::MotorLayout> {
+    if let Ok(l) = obj.extract::<MotorLayout>() {
+        return Ok(l.inner);
+    }
+    if let Ok(name) = obj.extract::<String>() {
+        return core_::MotorLayout::builtin(&name).py();
+    }
+    Err(config_error(
+        "layout must be a MotorLayout or a built-in layout name",
+    ))
+}

@@ -1,0 +1,77 @@
+"""cbefore: streaming C-BeFore monitor that warns a multirotor of controller-induced loss of
+control before it happens.
+
+The computation lives in the Rust core (``cbefore._core``); this package adds log readers,
+the simulator, the CLI and the daemon. Start with :class:`Monitor`::
+
+    import cbefore
+    m = cbefore.Monitor.from_preset("cinego", layout="betaflight-quadx", nominal=samples)
+    res = m.run(rpm)            # (N, 4) array -> numpy columns
+"""
+
+from __future__ import annotations
+
+from cbefore._core import (
+    BUILTIN_LAYOUTS,
+    PRESETS,
+    PROFILE_VERSION,
+    Monitor,
+    MotorLayout,
+    Profile,
+    Reference,
+    RunResult,
+    StepResult,
+    StreamMonitor,
+    __version__,
+    ews,
+    rolling_ac1,
+    rolling_detrend,
+    rotor_speed_differences,
+    wasserstein_distance,
+)
+from cbefore.errors import (
+    CbeforeError,
+    ConfigError,
+    InputError,
+    LogReadError,
+    ProfileError,
+    StateError,
+    TelemetryTooSlowError,
+)
+
+#: State names indexed by ``StepResult.state_code`` / ``RunResult.state``.
+STATE_NAMES: tuple[str, ...] = (
+    "inactive",
+    "warming_up",
+    "nominal",
+    "forecast",
+    "loc",
+    "degraded",
+)
+
+__all__ = [
+    "BUILTIN_LAYOUTS",
+    "PRESETS",
+    "PROFILE_VERSION",
+    "STATE_NAMES",
+    "CbeforeError",
+    "ConfigError",
+    "InputError",
+    "LogReadError",
+    "Monitor",
+    "MotorLayout",
+    "Profile",
+    "ProfileError",
+    "Reference",
+    "RunResult",
+    "StateError",
+    "StepResult",
+    "StreamMonitor",
+    "TelemetryTooSlowError",
+    "__version__",
+    "ews",
+    "rolling_ac1",
+    "rolling_detrend",
+    "rotor_speed_differences",
+    "wasserstein_distance",
+]

@@ -1,0 +1,64 @@
+"""The exception hierarchy of cbefore: every error the package raises on purpose is one of these.
+
+The Rust core's typed errors are mapped onto these classes in one place (the bindings'
+``errors.rs``); readers, the CLI and the daemon raise them too, so a caller can catch
+``CbeforeError`` and know it never sees a bare traceback from bad input.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CbeforeError",
+    "ConfigError",
+    "InputError",
+    "LogReadError",
+    "ProfileError",
+    "StateError",
+    "TelemetryTooSlowError",
+]
+
+
+class CbeforeError(Exception):
+    """Base class of every error cbefore raises deliberately."""
+
+
+class ConfigError(CbeforeError, ValueError):
+    """A configuration value, name or reference distribution is invalid (names the field)."""
+
+
+class InputError(CbeforeError, ValueError):
+    """Data handed to the monitor cannot be used (wrong motor count, bad timestamps, shapes)."""
+
+
+class ProfileError(CbeforeError, ValueError):
+    """A profile document is malformed, of an unknown version, or inconsistent."""
+
+
+class StateError(CbeforeError, ValueError):
+    """A serialised monitor state (pickle) cannot be restored."""
+
+
+class LogReadError(CbeforeError):
+    """A flight log cannot be read: missing, truncated, corrupt, or without rotor speeds."""
+
+    def __init__(self, path: object, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class TelemetryTooSlowError(InputError):
+    """Rotor-speed telemetry arrives slower than the profile's rate needs.
+
+    Interpolating slow telemetry up to the monitor's rate drives AC1 to 1 by construction, so
+    cbefore refuses it instead of raising false alarms.
+    """
+
+    def __init__(self, source: object, measured_hz: float, required_hz: float) -> None:
+        self.source = str(source)
+        self.measured_hz = measured_hz
+        self.required_hz = required_hz
+        super().__init__(
+            f"{self.source}: rotor-speed telemetry at {measured_hz:.1f} Hz is too slow; "
+            f"the profile needs >= {required_hz:.1f} Hz (use a profile made for this rate)"
+        )
