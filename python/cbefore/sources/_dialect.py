@@ -1,0 +1,183 @@
+"""Generation and loading of cbefore's MAVLink dialect (``cbefore/dialects/cbefore.xml``).
+
+The Python module is generated with pymavlink's own generator (``pymavlink.generator.mavgen``)
+at first use, into a per-user cache directory keyed by the pymavlink version and a hash of every
+XML file involved, and written atomically (temp file + ``os.replace``), so concurrent first uses
+are safe and nothing is generated into the repository or the installed package.
+
+Cache directory: ``$CBEFORE_CACHE_DIR``, else ``$XDG_CACHE_HOME/cbefore``, else
+``~/.cache/cbefore``; a temp directory when none of these is writable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import io
+import os
+import shutil
+import sys
+import tempfile
+import threading
+import warnings
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from types import ModuleType
+
+from cbefore.errors import CbeforeError
+
+__all__ = ["DIALECT_NAME", "cache_dir", "dialect_xml_path", "load_dialect"]
+
+#: Name the generated module is registered under (``pymavlink.dialects.v20.<name>``).
+DIALECT_NAME = "cbefore"
+
+_LOCK = threading.Lock()
+_MODULE: ModuleType | None = None
+
+
+def dialect_xml_path() -> Path:
+    """The shipped dialect XML."""
+    return Path(__file__).resolve().parent.parent / "dialects" / "cbefore.xml"
+
+
+def _pymavlink_xml_dir() -> Path:
+    import pymavlink
+
+    base = Path(pymavlink.__file__).resolve().parent
+    for cand in (
+        base / "dialects" / "v20",
+        base / "message_definitions" / "v1.0",
+        base.parent / "message_definitions" / "v1.0",
+    ):
+        if (cand / "common.xml").is_file():
+            return cand
+    raise CbeforeError(
+        f"pymavlink at {base} ships no MAVLink XML (common.xml); cannot build the cbefore dialect"
+    )
+
+
+def cache_dir() -> Path:
+    """The per-user cache directory of cbefore (created on demand)."""
+    env = os.environ.get("CBEFORE_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "cbefore"
+
+
+def _writable_dir(d: Path) -> Path:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=d, delete=True)
+        probe.close()
+        return d
+    except OSError:
+        fallback = Path(tempfile.gettempdir()) / f"cbefore-cache-{os.getuid()}"
+        fallback.mkdir(parents=True, exist_ok=True)
+        return fallback
+
+
+def _includes_closure(xml_dir: Path, root_includes: list[str]) -> list[Path]:
+    seen: list[Path] = []
+    todo = list(root_includes)
+    while todo:
+        name = todo.pop()
+        p = xml_dir / name
+        if p in seen:
+            continue
+        seen.append(p)
+        tree = ET.parse(p)
+        todo.extend(inc.text.strip() for inc in tree.getroot().iter("include") if inc.text)
+    return sorted(seen)
+
+
+def _prepared_xml(xml_dir: Path) -> tuple[bytes, list[Path]]:
+    """Our XML with messages the included files already define removed, and those files."""
+    own = dialect_xml_path().read_bytes()
+    root = ET.fromstring(own)
+    incs = [i.text.strip() for i in root.iter("include") if i.text]
+    files = _includes_closure(xml_dir, incs)
+    defined: set[str] = set()
+    for f in files:
+        for msg in ET.parse(f).getroot().iter("message"):
+            defined.add(msg.get("id", ""))
+    msgs = root.find("messages")
+    if msgs is not None:
+        for msg in list(msgs):
+            if msg.get("id") in defined:
+                msgs.remove(msg)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True), files
+
+
+def _generate(target: Path, xml_dir: Path, xml_text: bytes, files: list[Path]) -> None:
+    from pymavlink.generator import mavgen
+
+    with tempfile.TemporaryDirectory(prefix="cbefore-mavgen-") as tmp:
+        tdir = Path(tmp)
+        for f in files:
+            shutil.copyfile(f, tdir / f.name)
+        xml_path = tdir / f"{DIALECT_NAME}.xml"
+        xml_path.write_bytes(xml_text)
+        out_py = tdir / f"{DIALECT_NAME}.py"
+        opts = mavgen.Opts(str(out_py), wire_protocol="2.0", language="Python3", validate=False)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            ok = mavgen.mavgen(opts, [str(xml_path)])
+        if not ok or not out_py.is_file():
+            raise CbeforeError(f"mavgen failed on {dialect_xml_path()}: {buf.getvalue()[-500:]}")
+        fd, tmp_target = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(out_py.read_bytes())
+        os.replace(tmp_target, target)
+
+
+def load_dialect() -> ModuleType:
+    """The generated pymavlink module of cbefore's dialect (MAVLink 2).
+
+    Has everything of ``ardupilotmega`` plus ``ESC_STATUS`` (#291). It is also registered as
+    ``pymavlink.dialects.v20.cbefore``, so ``mavutil.mavlink_connection(..., dialect="cbefore")``
+    works after this call. Writing a tlog with it::
+
+        mav = load_dialect().MAVLink(file, srcSystem=1)
+        msg = mav.esc_status_encode(0, time_usec, [r0, r1, r2, r3], [0.0] * 4, [0.0] * 4)
+        file.write(struct.pack(">Q", t_us) + msg.pack(mav))
+    """
+    global _MODULE
+    with _LOCK:
+        if _MODULE is not None:
+            return _MODULE
+        os.environ["MAVLINK20"] = "1"
+        import pymavlink
+
+        xml_dir = _pymavlink_xml_dir()
+        xml_text, files = _prepared_xml(xml_dir)
+        h = hashlib.sha256()
+        h.update(str(getattr(pymavlink, "__version__", "?")).encode())
+        h.update(xml_text)
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        ver = str(getattr(pymavlink, "__version__", "unknown")).replace(os.sep, "_")
+        key = f"mavlink_{DIALECT_NAME}_pymavlink{ver}_{h.hexdigest()[:16]}"
+        target = _writable_dir(cache_dir()) / f"{key}.py"
+        if not target.is_file():
+            _generate(target, xml_dir, xml_text, files)
+        modname = f"pymavlink.dialects.v20.{DIALECT_NAME}"
+        spec = importlib.util.spec_from_file_location(modname, target)
+        if spec is None or spec.loader is None:
+            raise CbeforeError(f"cannot import the generated dialect {target}")
+        mod = importlib.util.module_from_spec(spec)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            try:
+                spec.loader.exec_module(mod)
+            except SyntaxError:
+                # a corrupt cache file (should not happen with atomic writes): regenerate once
+                _generate(target, xml_dir, xml_text, files)
+                spec.loader.exec_module(mod)
+        sys.modules[modname] = mod
+        _MODULE = mod
+        return mod
