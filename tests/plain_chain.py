@@ -344,7 +344,7 @@ class PlainMonitor:
             max(1, min(w, math.ceil(cfg.min_valid_fraction * w))) for w in cfg.windows
         ]
         # round half away from zero (settle samples)
-        self.settle = int(math.floor(cfg.settle_time_s * cfg.rate_hz + 0.5))
+        self.settle = math.floor(cfg.settle_time_s * cfg.rate_hz + 0.5)
         self.i = 0
         self.held = 0
         self.gate_active = False
