@@ -25,6 +25,7 @@ import math
 import os
 import struct
 import warnings
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +51,6 @@ __all__ = [
 ]
 
 MSG_HEARTBEAT = 0
-MSG_SYSTEM_TIME = 2
 MSG_ATTITUDE = 30
 MSG_ESC_STATUS = 291
 MSG_ESC_TELEMETRY = {11030: 0, 11031: 4, 11032: 8}  # msg id -> first ESC index
@@ -92,9 +92,7 @@ _MAV_TYPE_NAMES = {
 }
 _AUTOPILOT_NAMES = {3: "ardupilotmega", 12: "px4", 0: "generic"}
 
-_WANTED = frozenset(
-    {MSG_HEARTBEAT, MSG_SYSTEM_TIME, MSG_ATTITUDE, MSG_ESC_STATUS, *MSG_ESC_TELEMETRY}
-)
+_WANTED = frozenset({MSG_HEARTBEAT, MSG_ATTITUDE, MSG_ESC_STATUS, *MSG_ESC_TELEMETRY})
 
 
 class SenderClock:
@@ -143,8 +141,8 @@ class EscAssembler:
 
     Feed every message (with its receive time, seconds) to :meth:`feed`; it returns
     ``(t_s, rpm)`` when a message completes a vector (all ESC groups of one time), else None.
-    ``t_s`` is on the sender's clock anchored to receive time (module docstring). ATTITUDE and
-    SYSTEM_TIME messages are used as the sender clock of ESC_TELEMETRY (which has none).
+    ``t_s`` is on the sender's clock anchored to receive time (module docstring). ATTITUDE messages
+    are used as the sender clock of ESC_TELEMETRY (which has none).
 
     ``n_motors``: when known (e.g. from the HEARTBEAT's MAV_TYPE) vectors have that length;
     when None the ESC groups are learned from the first cycle (the first vector is skipped)
@@ -164,10 +162,12 @@ class EscAssembler:
         self.usec_clock = SenderClock()
         self.boot_clock = SenderClock()
         self._boot_last: tuple[float, float] | None = None  # (mapped time, recv time)
+        self._boot_queue: deque[tuple[float, float]] = deque(maxlen=8)
         self.source: str | None = None  # "ESC_STATUS" or "ESC_TELEMETRY"
         self.emitted = 0
         self.incomplete = 0
         self.receive_time_rows = 0
+        self.extrapolated_rows = 0
 
     @property
     def groups(self) -> list[int] | None:
@@ -177,8 +177,36 @@ class EscAssembler:
     def sender_time_boot(self, msg: Any, recv_s: float) -> float:
         """Maps a ``time_boot_ms`` message (ATTITUDE...) onto the continuous clock."""
         t = self.boot_clock.map(float(msg.time_boot_ms) * 1e-3, recv_s)
-        self._boot_last = (t, recv_s)
+        self._boot_queue.append((t, recv_s))
         return t
+
+    def _esc_telemetry_time(self, recv_s: float) -> float:
+        """Sender time of an ESC_TELEMETRY message (which carries none).
+
+        ArduPilot sends it right after the ATTITUDE of the same scheduler pass; in bursts two
+        ATTITUDEs may precede their two ESC messages. So each ESC message takes the oldest
+        unused ATTITUDE of the latest burst (FIFO; entries more than ``_BURST_S`` older than the
+        newest are stale) and its time plus at most ``_PAIR_S`` (a later receipt is transport
+        delay, not sender time), else the last used one extrapolated by receive time, else the
+        receive time itself (counted in ``receive_time_rows``).
+        """
+        q = self._boot_queue
+        if q:
+            newest = q[-1][1]
+            while q and q[0][1] < newest - _BURST_S:
+                q.popleft()
+        if q and 0 <= recv_s - q[0][1] <= self.max_clock_age_s:
+            # its ATTITUDE: sent in the same pass, so later receipt is transport delay
+            self._boot_last = q.popleft()
+            return self._boot_last[0] + min(recv_s - self._boot_last[1], _PAIR_S)
+        q.clear()
+        if self._boot_last is not None and 0 <= recv_s - self._boot_last[1] <= (
+            self.max_clock_age_s
+        ):
+            self.extrapolated_rows += 1
+            return self._boot_last[0] + (recv_s - self._boot_last[1])
+        self.receive_time_rows += 1
+        return recv_s
 
     def feed(self, msg: Any, recv_s: float) -> tuple[float, FloatArray] | None:
         """Feeds one decoded message; returns a completed ``(t_s, rpm)`` or None."""
@@ -193,15 +221,9 @@ class EscAssembler:
             return self._add("ESC_STATUS", int(msg.index), list(msg.rpm), t, key=tu or recv_s)
         first = MSG_ESC_TELEMETRY.get(mid)
         if first is not None:
-            if self._boot_last is not None and 0 <= recv_s - self._boot_last[1] <= (
-                self.max_clock_age_s
-            ):
-                t = self._boot_last[0] + (recv_s - self._boot_last[1])
-            else:
-                t = recv_s
-                self.receive_time_rows += 1
+            t = self._esc_telemetry_time(recv_s)
             return self._add("ESC_TELEMETRY", first, list(msg.rpm), t, key=None)
-        if mid in (MSG_ATTITUDE, MSG_SYSTEM_TIME) and getattr(msg, "time_boot_ms", 0):
+        if mid == MSG_ATTITUDE and getattr(msg, "time_boot_ms", 0):
             self.sender_time_boot(msg, recv_s)
         return None
 
@@ -239,6 +261,8 @@ class EscAssembler:
         return None
 
 
+_BURST_S = 0.002
+_PAIR_S = 0.0005
 _TS = struct.Struct(">Q")
 
 
@@ -440,9 +464,10 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         "time_source": (
             "sender: ESC_STATUS.time_usec"
             if asm.source == "ESC_STATUS"
-            else "sender: time_boot_ms of ATTITUDE/SYSTEM_TIME in the same burst"
+            else "sender: time_boot_ms of the ATTITUDE sent in the same pass"
         ),
         "receive_time_rows": asm.receive_time_rows,
+        "extrapolated_time_rows": asm.extrapolated_rows,
         "clock_resets": asm.usec_clock.resets + asm.boot_clock.resets,
         "incomplete_vectors": asm.incomplete,
         "trimmed_unused_slots": trimmed,
