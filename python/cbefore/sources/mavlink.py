@@ -490,3 +490,19 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
             t_log_s=t_log,
         )
     ]
+
+
+class TlogWriter:
+    """Writes a tlog (8-byte big-endian receive time in us + MAVLink 2 frame) with the dialect.
+
+    ``writer.send(msg, t_s)`` with ``msg`` from ``writer.mav.<name>_encode(...)``; used by the
+    tests, the benchmark and simulators.
+    """
+
+    def __init__(self, fh: Any, src_system: int = 1, src_component: int = 1) -> None:
+        self.fh = fh
+        self.mav = load_dialect().MAVLink(None, srcSystem=src_system, srcComponent=src_component)
+
+    def send(self, msg: Any, t_s: float) -> None:
+        """Appends ``msg`` stamped with receive time ``t_s`` (seconds)."""
+        self.fh.write(_TS.pack(round(t_s * 1e6)) + msg.pack(self.mav))
