@@ -1,1 +1,115 @@
-fn main() {}
+//! Criterion benchmarks of `Monitor::step` for each preset, on seeded synthetic rotor speeds
+//! (hover noise plus a slowly drifting AR(1) component, so windows hold realistic AC1 spreads),
+//! with an empirical nominal reference of 1000 atoms (the calibrated-profile shape) and the
+//! paper's assumed LOC distribution. The monitor is warmed up before timing, so every timed
+//! step runs the full chain (9 detectors x 2 W1 distances for the paper's presets).
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
+
+use cbefore_core::{Monitor, MonitorConfig, MotorLayout, Reference, SignalReferences};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+
+/// xorshift64*: deterministic inputs without a dependency.
+struct Rng(u64);
+impl Rng {
+    fn next_f64(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let u = self.next_f64().max(1e-300);
+        let v = self.next_f64();
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+fn rotor_speeds(n: usize, seed: u64) -> Vec<[f64; 4]> {
+    let mut rng = Rng(seed);
+    let mut ar = [0.0f64; 4];
+    (0..n)
+        .map(|_| {
+            let mut s = [0.0; 4];
+            for j in 0..4 {
+                ar[j] = 0.7 * ar[j] + 60.0 * rng.normal();
+                s[j] = 16_600.0 + ar[j] + 150.0 * rng.normal();
+            }
+            s
+        })
+        .collect()
+}
+
+fn monitor(preset: &str) -> Monitor {
+    let config = MonitorConfig::preset(preset).expect("preset");
+    let mut rng = Rng(7);
+    let nominal: Vec<f64> = (0..20_000)
+        .map(|_| (0.35 + 0.25 * rng.normal()).clamp(-1.0, 1.0))
+        .collect();
+    let refs = (0..3)
+        .map(|_| SignalReferences {
+            loc: Reference::uniform(0.9, 1.0).expect("uniform"),
+            nominal: Reference::empirical(&nominal, Some(1000)).expect("empirical"),
+        })
+        .collect();
+    let mut config = config;
+    config.gate.settle_time_s = 0.0;
+    Monitor::new(
+        config,
+        MotorLayout::builtin("betaflight-quadx").expect("layout"),
+        refs,
+    )
+    .expect("monitor")
+}
+
+fn bench_step(c: &mut Criterion) {
+    let data = rotor_speeds(20_000, 42);
+    for preset in cbefore_core::PRESETS {
+        let mut m = monitor(preset);
+        for s in &data[..2_000] {
+            m.step(s, Some(true)).expect("step");
+        }
+        let mut i = 2_000;
+        c.bench_function(&format!("monitor_step/{preset}"), |b| {
+            b.iter(|| {
+                let s = &data[i];
+                i = if i + 1 == data.len() { 2_000 } else { i + 1 };
+                std::hint::black_box(
+                    m.step(std::hint::black_box(s), Some(true))
+                        .expect("step")
+                        .dt_loc_s,
+                )
+            })
+        });
+    }
+}
+
+fn bench_w1(c: &mut Criterion) {
+    // One W1 evaluation against a table, the detector's inner loop, for the largest window.
+    let mut rng = Rng(3);
+    let mut window: Vec<f64> = (0..750).map(|_| 0.4 + 0.3 * rng.normal()).collect();
+    window.sort_by(f64::total_cmp);
+    let nominal: Vec<f64> = (0..20_000).map(|_| 0.35 + 0.25 * rng.normal()).collect();
+    for (name, r) in [
+        ("uniform", Reference::uniform(0.9, 1.0).expect("uniform")),
+        ("normal", Reference::normal(0.35, 0.25).expect("normal")),
+        (
+            "empirical1000",
+            Reference::empirical(&nominal, Some(1000)).expect("empirical"),
+        ),
+    ] {
+        let table = cbefore_core::W1Table::new(&r, window.len());
+        c.bench_function(&format!("w1_table/750/{name}"), |b| {
+            b.iter(|| std::hint::black_box(table.w1(&r, std::hint::black_box(&window))))
+        });
+    }
+}
+
+fn bench_setup(c: &mut Criterion) {
+    // Construction cost (tables for every detector), paid once per monitor.
+    c.bench_function("monitor_new/cinego", |b| {
+        b.iter_batched(|| (), |_| monitor("cinego"), BatchSize::SmallInput)
+    });
+}
+
+criterion_group!(benches, bench_step, bench_w1, bench_setup);
+criterion_main!(benches);

@@ -123,7 +123,7 @@ impl Cascade {
         // Alg. 2: start forecasts.
         for w in 0..small {
             if out.new_detection[w] {
-                self.deadline[w] = i + (big - self.windows[w] as u64);
+                self.deadline[w] = i.saturating_add(big - self.windows[w] as u64);
                 self.detected_at[w] = i;
                 out.active[w] = true;
             }
@@ -143,7 +143,7 @@ impl Cascade {
             for n in 0..small {
                 if out.active[n] {
                     let weight = (n + 1) as f64;
-                    let raw = (self.deadline[n] - i) as f64;
+                    let raw = self.deadline[n].saturating_sub(i) as f64;
                     num += weight * out.alpha[n] * raw;
                     den += weight;
                 }
@@ -189,7 +189,8 @@ mod tests {
         // Windows [2, 5, 8], lambda 0.5: one line per sample, expected dt_LOC in samples.
         let mut c = Cascade::new(&[2, 5, 8], 0.5).unwrap();
         let (lo, hi) = (Some(0.1), Some(0.9));
-        let steps: &[(u64, [Option<f64>; 3], Option<f64>)] = &[
+        type Line = (u64, [Option<f64>; 3], Option<f64>);
+        let steps: &[Line] = &[
             (0, [hi, lo, lo], None), // D=2 detects: G0 = 0 + 6 = 6; 1 of 2 active
             (1, [hi, lo, lo], None), // still active, no new detection
             (2, [lo, hi, lo], Some(26.0 / 9.0)), // D=5 detects: G1 = 5; alpha0 = 2/3

@@ -52,22 +52,41 @@ impl SortedWindow {
         self.ring.len() - self.sorted.len()
     }
 
-    /// Pushes `v`, evicting the oldest value when full. O(log D) search + O(D) memmove,
-    /// no allocation.
+    /// Pushes `v`, evicting the oldest value when full. O(log D) searches plus one shift of
+    /// the values between the evicted and the inserted positions; no allocation.
     pub fn push(&mut self, v: f64) {
         let stored = if v.is_finite() { v } else { f64::NAN };
-        if let Some(old) = self.ring.push(stored) {
-            if old.is_finite() {
-                if let Ok(idx) = self.sorted.binary_search_by(|p| p.total_cmp(&old)) {
-                    self.sorted.remove(idx);
+        let evicted = self.ring.push(stored);
+        let old_idx = match evicted {
+            Some(old) if old.is_finite() => {
+                self.sorted.binary_search_by(|p| p.total_cmp(&old)).ok()
+            }
+            _ => None,
+        };
+        match (old_idx, stored.is_finite()) {
+            (Some(i), true) => {
+                // Replace in place: shift only the values between the two positions.
+                let pos = self
+                    .sorted
+                    .partition_point(|p| p.total_cmp(&stored).is_lt());
+                if pos > i {
+                    self.sorted.copy_within(i + 1..pos, i);
+                    self.sorted[pos - 1] = stored;
+                } else {
+                    self.sorted.copy_within(pos..i, pos + 1);
+                    self.sorted[pos] = stored;
                 }
             }
-        }
-        if stored.is_finite() {
-            let idx = self
-                .sorted
-                .partition_point(|p| p.total_cmp(&stored).is_lt());
-            self.sorted.insert(idx, stored);
+            (Some(i), false) => {
+                self.sorted.remove(i);
+            }
+            (None, true) => {
+                let pos = self
+                    .sorted
+                    .partition_point(|p| p.total_cmp(&stored).is_lt());
+                self.sorted.insert(pos, stored);
+            }
+            (None, false) => {}
         }
     }
 

@@ -235,7 +235,7 @@ impl Monitor {
     pub fn step(&mut self, speeds: &[f64], armed: Option<bool>) -> Result<&StepOutput> {
         let signals = self.layout.signals(speeds)?;
         let i = self.next_sample;
-        self.next_sample += 1;
+        self.next_sample = self.next_sample.wrapping_add(1);
         self.out.sample = i;
         let finite = speeds.iter().all(|v| v.is_finite());
         let mean_abs = if finite {

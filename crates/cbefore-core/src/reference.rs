@@ -181,7 +181,7 @@ impl Empirical {
             compression_w1: 0.0,
         };
         match max_atoms {
-            Some(k) if k == 0 => Err(Error::Reference {
+            Some(0) => Err(Error::Reference {
                 name: "empirical".to_string(),
                 reason: "max_atoms must be >= 1".to_string(),
             }),
@@ -434,57 +434,97 @@ impl Reference {
     }
 }
 
-/// `Q(j/n)` and `I(j/n)` for `j = 0..=n` of one reference: makes [`Reference::w1_to_sorted`]
-/// a table walk for windows of exactly `n` values.
+/// `Q(j/n)`, `I(j/n)` and the rank masses `I((j+1)/n) - I(j/n)` of one reference for a fixed
+/// window length `n`: makes [`Reference::w1_to_sorted`] a table walk for windows of exactly `n`
+/// values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct W1Table {
     q: Vec<f64>,
     i: Vec<f64>,
+    mass: Vec<f64>,
 }
 
 impl W1Table {
+    #[inline(always)]
+    fn cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64, nf: f64) -> f64 {
+        let (q0, q1) = (self.q[j], self.q[j + 1]);
+        if x <= q0 {
+            self.mass[j] - x * inv_n
+        } else if x >= q1 {
+            x * inv_n - self.mass[j]
+        } else {
+            self.inside_cost(reference, j, x, inv_n, nf)
+        }
+    }
+
+    #[inline(never)]
+    fn inside_cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64, nf: f64) -> f64 {
+        let (q0, q1) = (self.q[j], self.q[j + 1]);
+        let (i0, i1) = (self.i[j], self.i[j + 1]);
+        reference.rank_cost(
+            x,
+            j as f64 * inv_n,
+            (j + 1) as f64 * inv_n,
+            q0,
+            q1,
+            i0,
+            i1,
+            nf,
+        )
+    }
+
     /// Table for windows of `n >= 1` values.
     pub fn new(reference: &Reference, n: usize) -> Self {
+        let n = n.max(1);
         let nf = n as f64;
-        let q = (0..=n).map(|j| reference.quantile(j as f64 / nf)).collect();
-        let i = (0..=n)
+        let q: Vec<f64> = (0..=n).map(|j| reference.quantile(j as f64 / nf)).collect();
+        let i: Vec<f64> = (0..=n)
             .map(|j| reference.integrated_quantile(j as f64 / nf))
             .collect();
-        Self { q, i }
+        let mass = i.windows(2).map(|w| w[1] - w[0]).collect();
+        Self { q, i, mass }
     }
 
     /// Window length the table is for.
     pub fn len(&self) -> usize {
-        self.q.len() - 1
+        self.mass.len()
     }
 
     /// Never true (a table covers at least one rank).
     pub fn is_empty(&self) -> bool {
-        self.q.len() <= 1
+        self.mass.is_empty()
     }
 
-    /// Exact W1 between `sorted` (length must equal [`W1Table::len`]) and `reference`
-    /// (the one the table was built from); falls back to the table-free path otherwise.
+    /// Exact W1 between `sorted` and `reference` (the one the table was built from); falls back
+    /// to the table-free path when `sorted.len()` differs from the table's length.
+    ///
+    /// Hot loop of the monitor: a rank whose value lies outside its reference quantile band
+    /// costs one multiply-add and a compare; four independent accumulators break the
+    /// floating-point add dependency chain (summation order is fixed, so results stay
+    /// deterministic).
     pub fn w1(&self, reference: &Reference, sorted: &[f64]) -> f64 {
         let n = sorted.len();
         if n != self.len() {
             return reference.w1_to_sorted(sorted);
         }
         let nf = n as f64;
-        let mut acc = 0.0;
-        for (j, &x) in sorted.iter().enumerate() {
-            let (q0, q1) = (self.q[j], self.q[j + 1]);
-            let (i0, i1) = (self.i[j], self.i[j + 1]);
-            let mass = i1 - i0;
-            acc += if x <= q0 {
-                mass - x / nf
-            } else if x >= q1 {
-                x / nf - mass
-            } else {
-                reference.rank_cost(x, j as f64 / nf, (j + 1) as f64 / nf, q0, q1, i0, i1, nf)
-            };
+        let inv_n = 1.0 / nf;
+        let cost = |j: usize, x: f64| -> f64 { self.cost(reference, j, x, inv_n, nf) };
+        let mut acc = [0.0f64; 4];
+        let body = n & !3;
+        let mut j = 0;
+        while j < body {
+            acc[0] += cost(j, sorted[j]);
+            acc[1] += cost(j + 1, sorted[j + 1]);
+            acc[2] += cost(j + 2, sorted[j + 2]);
+            acc[3] += cost(j + 3, sorted[j + 3]);
+            j += 4;
         }
-        acc
+        while j < n {
+            acc[0] += cost(j, sorted[j]);
+            j += 1;
+        }
+        ((acc[0] + acc[1]) + (acc[2] + acc[3])).max(0.0)
     }
 }
 

@@ -417,7 +417,7 @@ impl Monitor {
         self.__copy__()
     }
 
-    fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String, Py<PyAny>))> {
+    fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<Reduce> {
         let py = slf.py();
         let me = slf.borrow();
         let ctor = py.get_type::<Monitor>().getattr("from_state")?.unbind();
@@ -445,6 +445,9 @@ fn outcome_event(o: core_::PushOutcome, was_slow: bool) -> Option<&'static str> 
         _ => None,
     }
 }
+
+/// `(callable, args)` for pickle.
+type Reduce = (Py<PyAny>, (String, Py<PyAny>));
 
 /// Resampler + monitor for timestamped telemetry (the daemon's and replay's common path).
 #[pyclass(module = "cbefore._core")]

@@ -1,0 +1,123 @@
+//! Proves that `Monitor::step` and `StreamMonitor::push` allocate nothing after construction,
+#![allow(unsafe_code)] // only the counting allocator below; the library itself forbids unsafe code
+//! with a counting global allocator (the whole chain: gate, detrend, AC1, sorted windows, W1,
+//! cascade, including inputs that restart windows, NaNs, gaps and too-slow input).
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use cbefore_core::{
+    Monitor, MonitorConfig, MotorLayout, Reference, ResamplerConfig, SignalReferences,
+    StreamMonitor,
+};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: delegates every call to System unchanged; only counts them.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn monitor() -> Monitor {
+    let mut config = MonitorConfig::preset("cinego").unwrap();
+    config.gate.idle_speed = 1000.0;
+    config.gate.settle_time_s = 0.1;
+    let nominal: Vec<f64> = (0..5000)
+        .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.2)
+        .collect();
+    let refs = (0..3)
+        .map(|_| SignalReferences {
+            loc: Reference::uniform(0.9, 1.0).unwrap(),
+            nominal: Reference::empirical(&nominal, Some(500)).unwrap(),
+        })
+        .collect();
+    Monitor::new(
+        config,
+        MotorLayout::builtin("betaflight-quadx").unwrap(),
+        refs,
+    )
+    .unwrap()
+}
+
+fn speeds(i: usize) -> [f64; 4] {
+    let x = i as f64;
+    let mut s = [0.0; 4];
+    for (j, v) in s.iter_mut().enumerate() {
+        // Deterministic wiggles with a growing oscillation so the cascade fires.
+        let growth = (x / 6000.0).min(1.0);
+        *v = 16_000.0
+            + 150.0 * ((x * (0.37 + j as f64)).sin() + (x * 1.3).cos())
+            + growth * 900.0 * (x * 0.08 + j as f64).sin();
+    }
+    s
+}
+
+// One test function: the counter is global and the harness runs tests in parallel threads.
+#[test]
+fn no_allocation_after_construction() {
+    step_allocates_nothing();
+    stream_push_allocates_nothing();
+}
+
+fn step_allocates_nothing() {
+    let mut m = monitor();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut warned = 0;
+    for i in 0..8000 {
+        let mut s = speeds(i);
+        if i % 997 == 0 {
+            s[1] = f64::NAN;
+        }
+        if (3000..3100).contains(&i) {
+            s = [0.0; 4]; // idle: gate drops, windows restart on re-activation
+        }
+        let out = m.step(&s, Some(true)).unwrap();
+        warned += usize::from(out.dt_loc_s.is_some());
+    }
+    m.restart();
+    for i in 0..1000 {
+        m.step(&speeds(i), None).unwrap();
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(after - before, 0, "step allocated {} times", after - before);
+    assert!(warned > 0, "the scenario should exercise the cascade");
+}
+
+fn stream_push_allocates_nothing() {
+    let mut s = StreamMonitor::new(monitor(), ResamplerConfig::new(500.0)).unwrap();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut n_out = 0usize;
+    let mut t = 0.0;
+    for i in 0..12_000 {
+        t += if i == 5000 {
+            0.5
+        } else if (8000..8500).contains(&i) {
+            0.05
+        } else {
+            1.0 / 1017.0
+        };
+        s.push(t, &speeds(i), Some(true), |_, _| n_out += 1)
+            .unwrap();
+        if i % 100 == 0 {
+            s.tick(t + 0.001);
+        }
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(after - before, 0, "push allocated {} times", after - before);
+    assert!(n_out > 5000);
+}
