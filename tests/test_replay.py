@@ -219,7 +219,9 @@ def test_clean_run_not_degraded(tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 def test_all_rows_invalid(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     p = _csv(tmp_path, n=100, rpm=lambda r: r * np.nan)
-    code, _, err = run_replay([str(p), "--preset", "cinego", "--layout", "betaflight-quadx"], capsys)
+    code, _, err = run_replay(
+        [str(p), "--preset", "cinego", "--layout", "betaflight-quadx"], capsys
+    )
     assert code == 3 and "no row has valid rotor speeds" in err
 
 
@@ -235,7 +237,9 @@ def test_usage_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> Non
     assert code == 3 and "--layout is required" in err
     code, _, err = run_replay([p, "--layout", "px4-quadx"], capsys)
     assert code == 3 and "--preset NAME or --profile FILE" in err
-    code, _, err = run_replay([p, "--preset", "cinego", "--layout", "px4-quadx", "--rate", "x"], capsys)
+    code, _, err = run_replay(
+        [p, "--preset", "cinego", "--layout", "px4-quadx", "--rate", "x"], capsys
+    )
     assert code == 3 and "--rate" in err
 
 

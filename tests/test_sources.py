@@ -111,9 +111,7 @@ def test_ardupilot_sitl_loc_labels(name: str, loc: float | None) -> None:
 
 def _hb(w: TlogWriter, t: float, mav_type: int = 2, armed: bool = True) -> None:
     d = load_dialect()
-    w.send(
-        w.mav.heartbeat_encode(mav_type, d.MAV_AUTOPILOT_PX4, 128 if armed else 0, 0, 4), t
-    )
+    w.send(w.mav.heartbeat_encode(mav_type, d.MAV_AUTOPILOT_PX4, 128 if armed else 0, 0, 4), t)
 
 
 def write_esc_status_tlog(
@@ -135,7 +133,7 @@ def write_esc_status_tlog(
             tu = time_usec_fn(i) if time_usec_fn else int(1_000_000 + i * 1e6 / rate)
             vec = rpm_fn(i) if rpm_fn else [10_000 + 10 * k + (i % 7) for k in range(n_esc)]
             for g in range(0, n_esc, 4):
-                part = (list(vec[g : g + 4]) + [0, 0, 0, 0])[:4]
+                part = [*vec[g : g + 4], 0, 0, 0, 0][:4]
                 w.send(w.mav.esc_status_encode(g, tu, part, [0.0] * 4, [0.0] * 4), t + 1e-5 * g)
             w.send(w.mav.attitude_encode(tu // 1000, 0.1, -0.2, 0.0, 0.0, 0.0, 0.0), t + 5e-5)
 
@@ -194,8 +192,9 @@ def test_esc_assembler_live_learning() -> None:
     out = []
     for i in range(5):
         for g in (0, 4):
-            m = mav.esc_status_encode(g, 1000 * (i + 1), [g + 1, g + 2, g + 3, g + 4], [0.0] * 4,
-                                      [0.0] * 4)
+            m = mav.esc_status_encode(
+                g, 1000 * (i + 1), [g + 1, g + 2, g + 3, g + 4], [0.0] * 4, [0.0] * 4
+            )
             r = asm.feed(m, 0.001 * i)
             if r is not None:
                 out.append(r)
@@ -281,7 +280,7 @@ def test_tlog_without_esc_messages(tmp_path: Path) -> None:
 def test_tlog_of_fixed_wing_refused(tmp_path: Path) -> None:
     p = tmp_path / "plane.tlog"
     write_esc_status_tlog(p, n=100, mav_type=1)
-    with pytest.raises(LogReadError, match="FIXED_WING.*not a multirotor"):
+    with pytest.raises(LogReadError, match=r"FIXED_WING.*not a multirotor"):
         read_log(p)
 
 
@@ -299,8 +298,15 @@ def test_tlog_with_garbage_in_the_middle(tmp_path: Path) -> None:
 def test_csv_roundtrip_and_meta(tmp_path: Path) -> None:
     p = tmp_path / "s.csv"
     t = np.arange(100) / 500
-    write_csv(p, t, np.full((100, 4), 9000.0), roll_deg=t * 0, pitch_deg=t * 1000,
-              armed=t > 0.05, meta={"layout": "betaflight-quadx"})
+    write_csv(
+        p,
+        t,
+        np.full((100, 4), 9000.0),
+        roll_deg=t * 0,
+        pitch_deg=t * 1000,
+        armed=t > 0.05,
+        meta={"layout": "betaflight-quadx"},
+    )
     lg = read_log(p)[0]
     assert lg.motor_order == "betaflight" and lg.meta["layout"] == "betaflight-quadx"
     assert lg.measured_rate_hz == pytest.approx(500)

@@ -15,6 +15,7 @@ to rescale a preset's windows to the log's rate.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -304,13 +305,12 @@ def replay_log(
         "processed_samples": len(t),
         "first_warning": first_warning,
         "first_loc_now": at(loc_i),
-        "loc_label": (
-            None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}
-        ),
+        "loc_label": (None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}),
         "attitude_available": log.attitude is not None,
         "lead_time_s": lead,
-        "warnings": int(np.sum(np.diff((state == STATE_FORECAST) | (state == STATE_LOC),
-                                       prepend=False) > 0)),
+        "warnings": int(
+            np.sum(np.diff((state == STATE_FORECAST) | (state == STATE_LOC), prepend=False) > 0)
+        ),
         "state_changes": len(changes),
         "state_time_s": state_time,
         "degraded_s": state_time["degraded"],
@@ -391,25 +391,22 @@ def run(args: argparse.Namespace) -> int:
 
     show = not args.json and sys.stderr.isatty() and total > CHUNK_ROWS
     summaries: list[dict[str, Any]] = []
-    ev_fh: IO[str] | None = None
-    try:
+    with contextlib.ExitStack() as stack:
+        ev_fh: IO[str] | None = None
         if args.events:
-            ev_fh = Path(args.events).open("w", encoding="utf-8")
-        with tqdm(total=total, unit="rows", file=sys.stderr, disable=not show) as bar:
-            for lg in logs:
-                summaries.append(
-                    replay_log(
-                        lg,
-                        profile,
-                        method=args.method,
-                        events_out=ev_fh,
-                        progress=bar,
-                        rate_hint=bool(args.preset),
-                    )
+            ev_fh = stack.enter_context(Path(args.events).open("w", encoding="utf-8"))
+        bar = stack.enter_context(tqdm(total=total, unit="rows", file=sys.stderr, disable=not show))
+        for lg in logs:
+            summaries.append(
+                replay_log(
+                    lg,
+                    profile,
+                    method=args.method,
+                    events_out=ev_fh,
+                    progress=bar,
+                    rate_hint=bool(args.preset),
                 )
-    finally:
-        if ev_fh is not None:
-            ev_fh.close()
+            )
     if args.json:
         doc = {
             "command": "replay",

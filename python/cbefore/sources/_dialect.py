@@ -70,8 +70,8 @@ def cache_dir() -> Path:
 def _writable_dir(d: Path) -> Path:
     try:
         d.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=d, delete=True)
-        probe.close()
+        with tempfile.NamedTemporaryFile(dir=d, delete=True):
+            pass
         return d
     except OSError:
         fallback = Path(tempfile.gettempdir()) / f"cbefore-cache-{os.getuid()}"

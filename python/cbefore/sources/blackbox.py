@@ -90,7 +90,7 @@ def _read_one(p: Path, parser: Any, index: int) -> RotorSpeedLog | None:
     fm: list[float] = []
     for fr in parser.frames():
         d = fr.data
-        if len(d) <= max(cols + [ti]):
+        if len(d) <= max([*cols, ti]):
             continue
         t_list.append(_num(d[ti]))
         rows.append([_num(d[j]) for j in cols])

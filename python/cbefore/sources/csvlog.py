@@ -53,9 +53,9 @@ def read_csv(path: str | Path) -> list[RotorSpeedLog]:
     meta: dict[str, Any] = {}
     i = 0
     while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
-        body = lines[i].lstrip("#").strip()
-        if ":" in body:
-            k, v = body.split(":", 1)
+        comment = lines[i].lstrip("#").strip()
+        if ":" in comment:
+            k, v = comment.split(":", 1)
             meta[k.strip()] = v.strip()
         i += 1
     if i >= len(lines):
@@ -72,7 +72,7 @@ def read_csv(path: str | Path) -> list[RotorSpeedLog]:
         raise LogReadError(p, f"line {i + 1}: unknown or repeated columns {extra or header}")
     if ("roll_deg" in header) != ("pitch_deg" in header):
         raise LogReadError(p, f"line {i + 1}: roll_deg and pitch_deg must come together")
-    converters: dict[int, Any] = {}
+    converters: dict[int | str, Any] = {}
     if "armed" in header:
         converters[header.index("armed")] = _armed
     body = [ln for ln in lines[i + 1 :] if ln.strip() and not ln.startswith("#")]

@@ -237,9 +237,7 @@ class EscAssembler:
         if index % 4 or index < 0 or index > 60:
             return None
         p = self._pending
-        new_vector = bool(p.groups) and (
-            index in p.groups or (key is not None and key != p.key)
-        )
+        new_vector = bool(p.groups) and (index in p.groups or (key is not None and key != p.key))
         if new_vector:
             if self._groups is None:
                 # learning: the first cycle defines the groups
