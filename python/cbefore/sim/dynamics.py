@@ -89,12 +89,15 @@ def run_closed_loop(
     motor_delay_s: float,
     output_div: int,
     stop_after_loc_s: float = 0.5,
-    max_climb_m: float = 40.0,
+    max_climb_m: float = 30.0,
+    flyaway_climb_m: float = 3.0,
+    stop_after_flyaway_s: float = 2.0,
 ) -> PhysicsResult:
     """Integrates the closed loop over the command arrays; records every ``output_div`` steps.
 
     Stops ``stop_after_loc_s`` after the first |roll| or |pitch| > 90 deg (a crash), or when the
-    vehicle has climbed ``max_climb_m`` above the pilot's reference (a flyaway has left).
+    vehicle has climbed ``max_climb_m`` above the pilot's reference, or ``stop_after_flyaway_s``
+    after it first climbed ``flyaway_climb_m`` above it (a flyaway has left the arena).
     """
     n_pilot = len(cmd.roll_sp)
     n_steps = n_pilot * _PILOT_DIV
@@ -185,6 +188,7 @@ def run_closed_loop(
     o_thr: list[float] = []
     o_rng: list[float] = []
     loc_index: int | None = None
+    flyaway_seen = False
     stop_step = n_steps
     mix_range = 0.0
     thr = 0.0
@@ -386,6 +390,9 @@ def run_closed_loop(
             if loc_index is None and (abs(roll) > rad90 or abs(pitch) > rad90):
                 loc_index = len(o_t) - 1
                 stop_step = min(stop_step, k + round(stop_after_loc_s * PHYSICS_HZ))
+            if not flyaway_seen and alt > alt_l[kp_i] + flyaway_climb_m:
+                flyaway_seen = True
+                stop_step = min(stop_step, k + round(stop_after_flyaway_s * PHYSICS_HZ))
             if alt > alt_l[kp_i] + max_climb_m:
                 stop_step = k + 1
 

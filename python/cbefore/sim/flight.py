@@ -126,10 +126,10 @@ def simulate(
         ov["duration_s"] = float(duration_s)
     rng = rng_for(scenario, plat.name, seed)
     prm = draw_params(scenario, plat, rng, ov)
-    cmd = make_commands(scenario, plat, prm)
     ctrl = (controller or design_gains(plat)).scaled(
         float(prm["gain_p"]), float(prm["gain_i"]), float(prm["gain_d"]), float(prm["gain_level"])
     )
+    cmd = make_commands(scenario, plat, prm, ctrl)
     res = run_closed_loop(
         plat,
         ctrl,
@@ -137,6 +137,7 @@ def simulate(
         motor_tau_s=float(prm["motor_tau_s"]),
         motor_delay_s=float(prm["motor_delay_s"]),
         output_div=round(div),
+        flyaway_climb_m=FLYAWAY_CLIMB_M,
     )
     roll, pitch, yaw = _euler_deg(res.quat)
     tel_rng = np.random.default_rng([int(prm["noise_seed"]), 1])

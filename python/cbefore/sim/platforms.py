@@ -115,7 +115,9 @@ class Platform:
             ("turbulence_torque", self.turbulence_torque),
         ):
             if not 0.0 <= rng[0] <= rng[1]:
-                raise ConfigError(f"platform `{self.name}`: {key} must be (low, high), 0<=low<=high")
+                raise ConfigError(
+                    f"platform `{self.name}`: {key} must be (low, high), 0<=low<=high"
+                )
         if self.motor_tau_s[0] <= 0.0:
             raise ConfigError(f"platform `{self.name}`: motor_tau_s must be > 0")
         if self.thrust_to_weight <= 1.2:
@@ -157,7 +159,9 @@ class Platform:
     def roll_authority(self) -> float:
         """Roll angular acceleration per unit of mixer roll command at hover [rad/s^2]."""
         span = self.max_rads - self.idle_rads
-        return 8.0 * self.thrust_coeff * self.hover_rads * self.arm_xy_m * span / self.inertia_kgm2[0]
+        return (
+            8.0 * self.thrust_coeff * self.hover_rads * self.arm_xy_m * span / self.inertia_kgm2[0]
+        )
 
     @property
     def yaw_authority(self) -> float:
@@ -199,8 +203,8 @@ PLATFORMS: dict[str, Platform] = {
         rotor_inertia_kgm2=3.0e-8,
         thrust_coeff=1.22e-8,
         torque_coeff=0.005 * 1.22e-8,
-        max_rpm=60000.0,
-        idle_rpm=6000.0,
+        max_rpm=70000.0,
+        idle_rpm=6500.0,
         yaw_damping=1.2e-5,
         tilt_damping=1.0e-5,
         linear_drag=0.02,

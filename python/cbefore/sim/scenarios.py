@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from cbefore.errors import ConfigError
+from cbefore.sim.controller import ControllerConfig
 from cbefore.sim.dynamics import PHYSICS_HZ, PILOT_HZ, Commands, FloatArray
 from cbefore.sim.platforms import Platform
 
@@ -91,10 +92,10 @@ def draw_params(
         prm["duration_s"] = prm["manoeuvre_start_s"] + _Range(6.0, 8.0).draw(rng)
     else:
         prm["resonance_hz"] = _Range(55.0, 110.0).draw(rng)
-        prm["vib_gain_max"] = _Range(60.0, 90.0).draw(rng)
+        prm["vib_loop_gain"] = _Range(1.5, 2.5).draw(rng)
         prm["vib_ramp_s"] = _Range(1.0, 2.0).draw(rng)
         prm["vib_base_rads"] = _Range(0.05, 0.15).draw(rng)
-        prm["vib_max_rads"] = _Range(4.0, 8.0).draw(rng)
+        prm["vib_max_dterm"] = _Range(0.45, 0.75).draw(rng)
         prm["duration_s"] = prm["manoeuvre_start_s"] + 6.0
     for key, value in overrides.items():
         if key not in prm:
@@ -127,9 +128,7 @@ def _coloured(rng: np.random.Generator, n: int, corner_hz: float, fs: float) -> 
     return out
 
 
-def _narrowband(
-    rng: np.random.Generator, n: int, f0: float, zeta: float, fs: float
-) -> FloatArray:
+def _narrowband(rng: np.random.Generator, n: int, f0: float, zeta: float, fs: float) -> FloatArray:
     """Unit-variance noise shaped by a lightly damped resonance at ``f0`` (FFT shaping)."""
     spec = np.fft.rfft(rng.standard_normal(n))
     f = np.fft.rfftfreq(n, 1.0 / fs)
@@ -139,8 +138,11 @@ def _narrowband(
     return np.asarray(x / (x.std() + 1e-12), dtype=np.float64)
 
 
-def make_commands(scenario: str, platform: Platform, prm: dict[str, Any]) -> Commands:
-    """The pilot's setpoints and the disturbances for one flight."""
+def make_commands(
+    scenario: str, platform: Platform, prm: dict[str, Any], ctrl: ControllerConfig
+) -> Commands:
+    """The pilot's setpoints and the disturbances for one flight (``ctrl``: the flight's tune,
+    which scales the flyaway's vibration feedback to a loop gain)."""
     rng = np.random.default_rng(int(prm["noise_seed"]))
     n = round(float(prm["duration_s"]) * PILOT_HZ)
     t = np.arange(n) / PILOT_HZ
@@ -190,11 +192,17 @@ def make_commands(scenario: str, platform: Platform, prm: dict[str, Any]) -> Com
         yaw_sp = _pt1(yaw_sp, a)
         boost = _pt1(boost, a)
     else:
-        vib_gain = np.clip((t - t0) / float(prm["vib_ramp_s"]), 0.0, 1.0) * float(
-            prm["vib_gain_max"]
-        )
+        # feedback gain [rad/s of vibration per unit of D-term activity] that makes the loop
+        # vibration -> gyro filter -> D term -> activity envelope have gain `vib_loop_gain`
+        f0 = float(prm["resonance_hz"])
+        att = 1.0 / math.sqrt(1.0 + (f0 / ctrl.dterm_lpf_hz) ** 2)
+        att /= math.sqrt(1.0 + (f0 / ctrl.gyro_lpf_hz) ** 2)
+        d_per_rads = ctrl.kd * 2.0 * math.pi * f0 * att * 2.0 / math.pi
+        g_abs = float(prm["vib_loop_gain"]) / d_per_rads
+        vib_gain = np.clip((t - t0) / float(prm["vib_ramp_s"]), 0.0, 1.0) * g_abs
         vib_base = float(prm["vib_base_rads"])
-        vib_max = float(prm["vib_max_rads"])
+        # saturation of the vibration: a D-term amplitude of `vib_max_dterm` (mixer units)
+        vib_max = float(prm["vib_max_dterm"]) / (d_per_rads * math.pi / 2.0)
 
     # disturbances
     frac = float(prm["turbulence_torque"])
@@ -212,9 +220,7 @@ def make_commands(scenario: str, platform: Platform, prm: dict[str, Any]) -> Com
     gyro_noise = platform.gyro_noise_rads * rng.standard_normal((n_phys, 3))
     if scenario == "flyaway":
         f0 = float(prm["resonance_hz"])
-        vib = np.stack(
-            [_narrowband(rng, n_phys, f0, 0.05, PHYSICS_HZ) for _ in range(2)], axis=1
-        )
+        vib = np.stack([_narrowband(rng, n_phys, f0, 0.05, PHYSICS_HZ) for _ in range(2)], axis=1)
     else:
         vib = np.zeros((n_phys, 2))
     return Commands(

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from cbefore._core import __version__
+from cbefore import __version__
 from cbefore.errors import ConfigError
 from cbefore.sim.flight import Flight
 from cbefore.sim.platforms import get_platform
