@@ -282,13 +282,14 @@ impl Profile {
     /// A profile from one of the paper's presets (Table 3).
     ///
     /// `nominal` is required (a Reference, samples of E_k, or a per-signal mapping); `loc`
-    /// defaults to the paper's assumed uniform [0.9, 1.0]. `rate_hz` rescales every window to
+    /// defaults to the paper's assumed uniform [0.9, 1.0]. Samples are compressed to
+    /// `max_atoms` equal-mass atoms (0 keeps every sample). `rate_hz` rescales every window to
     /// another telemetry rate, keeping its duration. Keyword overrides change single fields.
     #[staticmethod]
     #[pyo3(signature = (preset, *, layout, nominal, loc=None, rate_hz=None, name=None,
         threshold=None, detector_windows=None, detrend_window=None, ac1_window=None,
         idle_speed=None, settle_time_s=None, use_armed_flag=None, min_valid_fraction=None,
-        max_atoms=Some(1000), provenance=None))]
+        max_atoms=1000, provenance=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_preset(
         preset: &str,
@@ -305,9 +306,10 @@ impl Profile {
         settle_time_s: Option<f64>,
         use_armed_flag: Option<bool>,
         min_valid_fraction: Option<f64>,
-        max_atoms: Option<usize>,
+        max_atoms: usize,
         provenance: Option<String>,
     ) -> PyResult<Self> {
+        let max_atoms = (max_atoms > 0).then_some(max_atoms);
         let layout = extract_layout(layout)?;
         let mut config = core_::MonitorConfig::preset(preset).py()?;
         if let Some(r) = rate_hz {
