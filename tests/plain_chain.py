@@ -229,7 +229,8 @@ def detrend_last(xs: list[float], w: int) -> float:
     win = np.asarray(xs[-w:])
     if not np.all(np.isfinite(win)):
         return math.nan
-    return float(win[-1] - np.mean(win))
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(win[-1] - np.mean(win))
 
 
 def ac1_of(v: np.ndarray) -> float:
@@ -237,13 +238,15 @@ def ac1_of(v: np.ndarray) -> float:
     if v.size < 3 or not np.all(np.isfinite(v)):
         return math.nan
     a, b = v[:-1], v[1:]
-    ca, cb = a - a.mean(), b - b.mean()
-    saa, sbb = float(np.dot(ca, ca)), float(np.dot(cb, cb))
-    if saa <= ZERO_VARIANCE_REL * float(np.dot(a, a)) or sbb <= ZERO_VARIANCE_REL * float(
-        np.dot(b, b)
-    ):
+    with np.errstate(over="ignore", invalid="ignore"):  # huge inputs: inf/NaN sums -> NaN
+        ca, cb = a - a.mean(), b - b.mean()
+        saa, sbb = float(np.dot(ca, ca)), float(np.dot(cb, cb))
+        raa, rbb = float(np.dot(a, a)), float(np.dot(b, b))
+        if not (saa > ZERO_VARIANCE_REL * raa and sbb > ZERO_VARIANCE_REL * rbb):
+            return math.nan
+        r = float(np.dot(ca, cb)) / math.sqrt(saa * sbb)
+    if math.isnan(r):
         return math.nan
-    r = float(np.dot(ca, cb)) / math.sqrt(saa * sbb)
     return min(1.0, max(-1.0, r))
 
 

@@ -233,6 +233,20 @@ def test_rolling_detrend_non_finite_windows():
             assert got[i] == pytest.approx(x[i] - win.mean(), abs=1e-12)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="engine bug: MovingAverageDetrend's running sum absorbs the small values next to a "
+    "huge finite spike; after the spike leaves the window the mean is wrong until the next "
+    "exact recompute (every W samples)",
+)
+@pytest.mark.parametrize("spike", [1e17, 1e300])
+def test_rolling_detrend_recovers_after_huge_spike(spike):
+    x = np.array([1.0, 2, 3, spike, 4, 5, 6, 7, 8, 9, 10, 11])
+    got = cbefore.rolling_detrend(x, 5)
+    want = pandas_detrend(x, 5)  # [.., 2, 2, 2, 2] once the spike has left
+    np.testing.assert_allclose(got[8:], want[8:], rtol=1e-12)
+
+
 @pytest.mark.parametrize("w", [3, 4, 10, 50])
 def test_rolling_ac1_matches_pandas(w):
     x = RNG.normal(size=800)
