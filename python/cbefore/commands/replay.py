@@ -186,7 +186,7 @@ def push_chunked(
             np.ascontiguousarray(rpm[a:b]),
             None if armed is None else np.ascontiguousarray(armed[a:b]),
         )
-        d = res.to_dict()
+        d: dict[str, Any] = dict(res.to_dict())
         d["events"] = list(res.events)
         parts.append(d)
         if progress is not None:

@@ -179,5 +179,8 @@ def load_dialect() -> ModuleType:
                 _generate(target, xml_dir, xml_text, files)
                 spec.loader.exec_module(mod)
         sys.modules[modname] = mod
+        import pymavlink.dialects.v20 as v20
+
+        setattr(v20, DIALECT_NAME, mod)  # mavutil.set_dialect() uses getattr on the package
         _MODULE = mod
         return mod

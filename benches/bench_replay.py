@@ -1,0 +1,104 @@
+"""Benchmark: tlog reading speed of cbefore's reader vs pymavlink's own ``recv_match`` loop.
+
+Writes an ESC_STATUS tlog (default 10 minutes at 500 Hz, quad, plus ATTITUDE at 500 Hz and
+HEARTBEAT at 1 Hz) with pymavlink, then times in the same run:
+
+(a) ``mavutil.mavlink_connection(path, dialect="cbefore")`` + bare ``recv_match()`` loop;
+(b) the same with ``recv_match(type=[...])`` for the messages the reader needs;
+(c) ``cbefore.sources.read_log(path)`` (frame walk + ``MAVLink.decode`` of needed ids only);
+(d) replay: ``StreamMonitor.push_many`` over the result (cinego preset).
+
+Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+
+import cbefore
+from cbefore.commands.replay import push_chunked
+from cbefore.profiles import builtin_profile
+from cbefore.sources import read_log
+from cbefore.sources.mavlink import TlogWriter, load_dialect
+
+
+def write(path: Path, minutes: float, rate: float) -> int:
+    n = int(minutes * 60 * rate)
+    d = load_dialect()
+    msgs = 0
+    with path.open("wb") as fh:
+        w = TlogWriter(fh)
+        for i in range(n):
+            t = i / rate
+            tu = int(t * 1e6) + 1
+            if i % int(rate) == 0:
+                w.send(w.mav.heartbeat_encode(2, d.MAV_AUTOPILOT_PX4, 128, 0, 4), t)
+                msgs += 1
+            rpm = [9000 + (i * 37 + 101 * k) % 400 for k in range(4)]
+            w.send(w.mav.esc_status_encode(0, tu, rpm, [0.0] * 4, [0.0] * 4), t)
+            w.send(w.mav.attitude_encode(tu // 1000, 0.01, 0.02, 0.0, 0.0, 0.0, 0.0), t + 1e-4)
+            msgs += 2
+    return msgs
+
+
+def bare_loop(path: Path, types: list[str] | None) -> tuple[int, float]:
+    from pymavlink import mavutil
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        conn = mavutil.mavlink_connection(str(path), dialect="cbefore")
+        n = 0
+        while True:
+            m = conn.recv_match(type=types) if types else conn.recv_match()
+            if m is None:
+                break
+            n += 1
+        conn.close()
+    return n, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--rate", type=float, default=500.0)
+    args = ap.parse_args()
+    load_dialect()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.tlog"
+        t0 = time.perf_counter()
+        total = write(path, args.minutes, args.rate)
+        print(
+            f"wrote {path.stat().st_size / 1e6:.1f} MB, {total} messages "
+            f"({args.minutes:g} min @ {args.rate:g} Hz) in {time.perf_counter() - t0:.1f} s"
+        )
+        n_a, s_a = bare_loop(path, None)
+        print(f"(a) pymavlink recv_match() loop:        {n_a / s_a:>10,.0f} msg/s  ({s_a:.2f} s)")
+        n_b, s_b = bare_loop(path, ["ESC_STATUS", "ATTITUDE", "HEARTBEAT"])
+        print(f"(b) pymavlink recv_match(type=[...]):   {n_b / s_b:>10,.0f} msg/s  ({s_b:.2f} s)")
+        t0 = time.perf_counter()
+        lg = read_log(path)[0]
+        s_c = time.perf_counter() - t0
+        print(
+            f"(c) cbefore read_log:                   {total / s_c:>10,.0f} msg/s  ({s_c:.2f} s, "
+            f"{lg.n_samples} rows)  -> {s_a / s_c:.1f}x faster than (a)"
+        )
+        prof = builtin_profile("cinego", layout="px4-quadx")
+        t0 = time.perf_counter()
+        cols = push_chunked(cbefore.StreamMonitor(prof), lg.t_s, lg.rpm, lg.armed_at(lg.t_s))
+        s_d = time.perf_counter() - t0
+        print(
+            f"(d) StreamMonitor.push_many (chunked):  {lg.n_samples / s_d:>10,.0f} rows/s  "
+            f"({s_d:.2f} s, {len(cols['t'])} samples)"
+        )
+
+
+if __name__ == "__main__":
+    main()
