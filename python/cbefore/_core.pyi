@@ -80,6 +80,7 @@ class Profile:
         detector_windows: list[int] | None = None,
         detrend_window: int | None = None,
         ac1_window: int | None = None,
+        signals: list[str] | None = None,
         idle_speed: float | None = None,
         settle_time_s: float | None = None,
         use_armed_flag: bool | None = None,

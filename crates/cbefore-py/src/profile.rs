@@ -284,10 +284,11 @@ impl Profile {
     /// `nominal` is required (a Reference, samples of E_k, or a per-signal mapping); `loc`
     /// defaults to the paper's assumed uniform [0.9, 1.0]. Samples are compressed to
     /// `max_atoms` equal-mass atoms (0 keeps every sample). `rate_hz` rescales every window to
-    /// another telemetry rate, keeping its duration. Keyword overrides change single fields.
+    /// another telemetry rate, keeping its duration. Keyword overrides change single fields;
+    /// `signals` picks the rotor-speed differences (`u_p`, `u_q`, `u_r`) to stack.
     #[staticmethod]
     #[pyo3(signature = (preset, *, layout, nominal, loc=None, rate_hz=None, name=None,
-        threshold=None, detector_windows=None, detrend_window=None, ac1_window=None,
+        threshold=None, detector_windows=None, detrend_window=None, ac1_window=None, signals=None,
         idle_speed=None, settle_time_s=None, use_armed_flag=None, min_valid_fraction=None,
         max_atoms=1000, provenance=None))]
     #[allow(clippy::too_many_arguments)]
@@ -302,6 +303,7 @@ impl Profile {
         detector_windows: Option<Vec<usize>>,
         detrend_window: Option<usize>,
         ac1_window: Option<usize>,
+        signals: Option<Vec<String>>,
         idle_speed: Option<f64>,
         settle_time_s: Option<f64>,
         use_armed_flag: Option<bool>,
@@ -320,6 +322,16 @@ impl Profile {
         }
         if let Some(w) = detector_windows {
             config.detector_windows = w;
+        }
+        if let Some(names) = signals {
+            let template = config.signals[0];
+            config.signals = names
+                .iter()
+                .map(|n| {
+                    core_::Axis::from_name(n).map(|signal| core_::EwsSpec { signal, ..template })
+                })
+                .collect::<Result<Vec<_>, _>>()
+                .py()?;
         }
         for s in config.signals.iter_mut() {
             if let Some(w) = detrend_window {
