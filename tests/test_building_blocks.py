@@ -434,3 +434,9 @@ def test_uniform_distance_property(w, lo, span):
     # exact closed form of the plain chain (itself checked against quad above)
     got = cbefore.Reference.uniform(lo, lo + span).distance(w)
     assert got == pytest.approx(Ref.uniform(lo, lo + span).w1(w), abs=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason="Reference.empirical rejects non-contiguous arrays")
+def test_empirical_reference_from_strided_samples():
+    x = np.arange(20.0)
+    assert cbefore.Reference.empirical(x[::2]).atoms == x[::2].tolist()
