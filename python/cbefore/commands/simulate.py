@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -181,7 +182,9 @@ def _run_dataset(args: argparse.Namespace) -> int:
                 results.append(_one(job))
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            # spawn: forking a process that may hold threads is unsafe (and warns on 3.12+)
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
                 for res in pool.map(_one, jobs):
                     results.append(res)
                     bar.update()

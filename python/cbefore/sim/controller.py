@@ -72,4 +72,5 @@ def design_gains(platform: Platform) -> ControllerConfig:
         kd=0.025 * kp,
         kp_yaw=kp_yaw,
         ki_yaw=2.0 * kp_yaw,
+        level_gain=platform.level_gain,
     )

@@ -32,8 +32,9 @@ class Flight:
     ``rpm`` is (N, 4) mechanical RPM as the ESC telemetry reports it (noise, jitter, eRPM/100
     quantisation), Betaflight motor order (layout ``betaflight-quadx``); ``rpm_true`` the true
     rotor speeds. ``loc_time_s`` is the first sample with |roll| > 90 or |pitch| > 90 deg (the
-    paper's eq. 1), None if never; ``flyaway_time_s`` the first sample after the manoeuvre start
-    at which the vehicle is ``FLYAWAY_CLIMB_M`` above its hover altitude (flyaway scenario).
+    paper's eq. 1), None if never; ``flyaway_time_s`` (flyaway scenario only, None otherwise: a
+    nominal punch-out is a commanded climb) the first sample after the manoeuvre start at which
+    the vehicle is ``FLYAWAY_CLIMB_M`` above its hover altitude.
     """
 
     t_s: FloatArray
@@ -137,7 +138,7 @@ def simulate(
         motor_tau_s=float(prm["motor_tau_s"]),
         motor_delay_s=float(prm["motor_delay_s"]),
         output_div=round(div),
-        flyaway_climb_m=FLYAWAY_CLIMB_M,
+        flyaway_climb_m=FLYAWAY_CLIMB_M if scenario == "flyaway" else math.inf,
     )
     roll, pitch, yaw = _euler_deg(res.quat)
     tel_rng = np.random.default_rng([int(prm["noise_seed"]), 1])
@@ -146,9 +147,14 @@ def simulate(
     )
     t = res.t_s
     t0 = float(prm["manoeuvre_start_s"])
-    loc_time = None if res.loc_index is None else round(float(t[res.loc_index]), 6)
-    fly_idx = np.flatnonzero((t >= t0) & (res.alt_m > float(prm["hover_alt_m"]) + FLYAWAY_CLIMB_M))
-    fly_time = round(float(t[fly_idx[0]]), 6) if len(fly_idx) else None
+    # eq. 1 on the logged attitude (the loop's own check only decides when the crash ends it)
+    loc_idx = np.flatnonzero((np.abs(roll) > 90.0) | (np.abs(pitch) > 90.0))
+    loc_time = round(float(t[loc_idx[0]]), 6) if len(loc_idx) else None
+    fly_time = None
+    if scenario == "flyaway":
+        climbed = (t >= t0) & (res.alt_m > float(prm["hover_alt_m"]) + FLYAWAY_CLIMB_M)
+        fly_idx = np.flatnonzero(climbed)
+        fly_time = round(float(t[fly_idx[0]]), 6) if len(fly_idx) else None
     if loc_time is not None:
         reason = "crash after loss of control"
     elif len(t) * round(div) < round(float(prm["duration_s"]) * PHYSICS_HZ) - round(div):

@@ -64,6 +64,7 @@ class Platform:
         gyro_noise_rads: gyro white noise standard deviation [rad/s].
         crossover_rads: design crossover of the roll/pitch rate loop [rad/s]; the rate-PID
             gains are derived from it and the plant (see :mod:`cbefore.sim.controller`).
+        level_gain: angle-mode gain [(rad/s) per rad of attitude error].
         spin: spin of motors 1..4 (+1 CW, -1 CCW seen from above).
     """
 
@@ -87,6 +88,7 @@ class Platform:
     turbulence_torque: tuple[float, float] = (0.002, 0.006)
     gyro_noise_rads: float = 0.02
     crossover_rads: float = 18.0
+    level_gain: float = 9.0
     spin: tuple[int, int, int, int] = field(default=BETAFLIGHT_QUADX_SPIN)
 
     def __post_init__(self) -> None:
@@ -192,6 +194,7 @@ PLATFORMS: dict[str, Platform] = {
         turbulence_torque=(0.001, 0.004),
         gyro_noise_rads=0.02,
         crossover_rads=18.0,
+        level_gain=13.0,
     ),
     # DataCan75-like tiny whoop: 56 g, 75 mm, 35 mm props, TC0803 15000 kV on 2S, Betaflight.
     "datacan75": Platform(
@@ -213,6 +216,7 @@ PLATFORMS: dict[str, Platform] = {
         turbulence_torque=(0.001, 0.004),
         gyro_noise_rads=0.02,
         crossover_rads=15.0,
+        level_gain=9.0,
     ),
 }
 
