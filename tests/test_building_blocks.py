@@ -233,12 +233,6 @@ def test_rolling_detrend_non_finite_windows():
             assert got[i] == pytest.approx(x[i] - win.mean(), abs=1e-12)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="engine bug: MovingAverageDetrend's running sum absorbs the small values next to a "
-    "huge finite spike; after the spike leaves the window the mean is wrong until the next "
-    "exact recompute (every W samples)",
-)
 @pytest.mark.parametrize("spike", [1e17, 1e300])
 def test_rolling_detrend_recovers_after_huge_spike(spike):
     x = np.array([1.0, 2, 3, spike, 4, 5, 6, 7, 8, 9, 10, 11])
@@ -281,12 +275,6 @@ def test_rolling_ac1_constant_signal_is_nan():
         assert np.isnan(cbefore.rolling_ac1(np.full(200, v), 50)).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="engine bug: Ac1Window's running pair sums keep a rounding residue after a varying "
-    "segment, so a window that is entirely stuck yields finite AC1 (even +-1) instead of NaN "
-    "until the ring's next exact recompute (every W_AC samples)",
-)
 @pytest.mark.parametrize("seed", [1, 3, 5])
 def test_rolling_ac1_stuck_after_motion_is_nan(seed):
     rng = np.random.default_rng(seed)
@@ -296,7 +284,6 @@ def test_rolling_ac1_stuck_after_motion_is_nan(seed):
     assert np.isnan(got).all(), got[np.isfinite(got)][:5]
 
 
-@pytest.mark.xfail(strict=True, reason="same Ac1Window residue bug, through ews() (stuck ESCs)")
 def test_ews_of_stuck_rotor_speeds_is_nan():
     rng = np.random.default_rng(1)
     rpm = 20_000 + rng.normal(0, 50, (300, 4))
@@ -436,7 +423,6 @@ def test_uniform_distance_property(w, lo, span):
     assert got == pytest.approx(Ref.uniform(lo, lo + span).w1(w), abs=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="Reference.empirical rejects non-contiguous arrays")
 def test_empirical_reference_from_strided_samples():
     x = np.arange(20.0)
     assert cbefore.Reference.empirical(x[::2]).atoms == x[::2].tolist()

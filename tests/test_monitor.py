@@ -135,9 +135,14 @@ def test_warmup_length():
     # all 750 values finite: first report at index 73 + 749 = 822
     n_warm = int((res.state == STATE_CODES["warming_up"]).sum())
     assert n_warm == 822 and np.isfinite(res.window_probability[822]).all()
-    # Profile.warmup_samples counts the first reporting sample too (and ignores
-    # min_valid_fraction: 823 also for the default 0.5, where the detectors report at 750)
-    assert p.warmup_samples == n_warm + 1
+    # Profile.warmup_samples is the number of warming-up samples (index of the first report)
+    assert p.warmup_samples == n_warm
+    # with the default min_valid_fraction 0.5 the detectors report once the 750-window is full
+    q = cbefore.Profile.from_preset(
+        "cinego", layout="betaflight-quadx", nominal=NOM, settle_time_s=0.0
+    )
+    res = cbefore.Monitor(q).run(loc_like_rpm(900, seed=3))
+    assert q.warmup_samples == int((res.state == STATE_CODES["warming_up"]).sum()) == 749
 
 
 def test_plain_chain_with_bad_samples_and_armed_flag():
@@ -532,8 +537,6 @@ def test_wrong_dtype_or_ndim_is_a_cbefore_error(name):
         res = m.run(WRONG_ARRAYS[name])
     except cbefore.CbeforeError:
         return
-    except TypeError as e:  # what the bindings raise today (pyo3/numpy extraction)
-        pytest.xfail(f"binding raises a bare TypeError, not cbefore.InputError: {e}")
     # accepted (converted): then it must equal the float64 result
     want = cbefore.Monitor(gate_profile(settle_time_s=0.0)).run(
         np.asarray(WRONG_ARRAYS[name], dtype=float).reshape(-1, 4)
@@ -541,7 +544,6 @@ def test_wrong_dtype_or_ndim_is_a_cbefore_error(name):
     np.testing.assert_array_equal(res.posterior, want.posterior)
 
 
-@pytest.mark.xfail(strict=True, reason="Monitor.samples_seen is 0 after one inactive step")
 def test_samples_seen_counts_every_step():
     m = cbefore.Monitor(gate_profile(settle_time_s=1.0))
     assert m.samples_seen == 0

@@ -213,9 +213,6 @@ def test_profile_accessors():
     assert cbefore.Monitor(p).profile == p
 
 
-@pytest.mark.xfail(
-    strict=True, reason="restore_state ignores trailing bytes (postcard::from_bytes)"
-)
 def test_state_with_trailing_bytes_is_rejected():
     p = preset(detector_windows=[4, 8], detrend_window=2, ac1_window=3, settle_time_s=0.0)
     m = cbefore.Monitor(p)

@@ -5,13 +5,16 @@
 //!
 //! O(1) per sample from five running pair sums, recomputed exactly from the ring each time it
 //! wraps (every `W_AC` samples). NaN policy: the output is NaN (never 0) while fewer than `W_AC`
-//! values were seen, while a non-finite value is in the window, or when either side of the
-//! pairs has zero variance (a stuck signal). "Zero" is a centred sum of squares below
-//! `1e-12` of the raw sum of squares: running sums cannot produce an exact 0 for a constant
-//! input, and a detrended signal has a near-zero mean, so a genuine signal is far from this bound.
+//! values were seen, while a non-finite value (or one beyond `MAX_ABS_INPUT`) is in the window,
+//! or when either side of the pairs has zero variance (a stuck signal). Zero variance is found
+//! exactly, from the length of the run of identical values at the end of the window (running
+//! sums keep a rounding residue after a varying segment, so they cannot see an exact 0), and
+//! approximately for near-constant windows: a centred sum of squares below `1e-12` of the raw
+//! sum of squares (a detrended signal has a near-zero mean, so genuine signals are far from it).
 
 use serde::{Deserialize, Serialize};
 
+use crate::detrend::MAX_ABS_INPUT;
 use crate::error::{invalid, Result};
 use crate::ring::Ring;
 
@@ -57,6 +60,9 @@ pub struct Ac1Window {
     ring: Ring,
     sums: PairSums,
     non_finite: usize,
+    // Length of the run of identical values ending at the newest value, and at the one before.
+    run: usize,
+    prev_run: usize,
 }
 
 impl Ac1Window {
@@ -69,6 +75,8 @@ impl Ac1Window {
             ring: Ring::new(window),
             sums: PairSums::default(),
             non_finite: 0,
+            run: 0,
+            prev_run: 0,
         })
     }
 
@@ -80,8 +88,14 @@ impl Ac1Window {
     /// Feeds one (detrended) value; returns the AC1 of the window ending here, in [-1, 1],
     /// or NaN (see the module's NaN policy).
     pub fn step(&mut self, v: f64) -> f64 {
-        let stored = if v.is_finite() { v } else { f64::NAN };
+        let valid = v.is_finite() && v.abs() <= MAX_ABS_INPUT;
+        let stored = if valid { v } else { f64::NAN };
         let prev_newest = self.ring.newest(0);
+        self.prev_run = self.run;
+        self.run = match prev_newest {
+            Some(p) if valid && p == stored => self.run + 1,
+            _ => usize::from(valid),
+        };
         if let Some(old) = self.ring.push(stored) {
             // The pair (old, new oldest) leaves the window.
             if let Some(next) = self.ring.newest(self.ring.len() - 1) {
@@ -101,6 +115,12 @@ impl Ac1Window {
             self.recompute();
         }
         if !self.ring.is_full() || self.non_finite > 0 {
+            return f64::NAN;
+        }
+        // Exact zero variance: the newest W_AC-1 values (the `y` side) are identical, or the
+        // oldest W_AC-1 (the `x` side) are, i.e. a run of that length ended just before now.
+        let side = self.window() - 1;
+        if self.run >= side || (self.run == 1 && self.prev_run >= side) {
             return f64::NAN;
         }
         let n = (self.window() - 1) as f64;
@@ -129,6 +149,8 @@ impl Ac1Window {
     /// Internal invariants hold (for restored snapshots).
     pub fn is_consistent(&self) -> bool {
         self.ring.is_consistent()
+            && self.run <= self.ring.len()
+            && self.prev_run <= self.ring.len()
             && self.non_finite == self.ring.iter().filter(|v| !v.is_finite()).count()
     }
 
@@ -137,17 +159,22 @@ impl Ac1Window {
         self.ring.clear();
         self.sums = PairSums::default();
         self.non_finite = 0;
+        self.run = 0;
+        self.prev_run = 0;
     }
 }
 
 /// Straightforward O(W) AC1 of a slice (the definition, for tests and batch users):
 /// Pearson correlation of `v[1:]` with `v[:-1]`; NaN when undefined.
 pub fn lag1_autocorrelation(v: &[f64]) -> f64 {
-    if v.len() < 3 || v.iter().any(|x| !x.is_finite()) {
+    if v.len() < 3 || v.iter().any(|x| !x.is_finite() || x.abs() > MAX_ABS_INPUT) {
         return f64::NAN;
     }
     let a = &v[..v.len() - 1];
     let b = &v[1..];
+    if a.iter().all(|&x| x == a[0]) || b.iter().all(|&x| x == b[0]) {
+        return f64::NAN;
+    }
     let n = a.len() as f64;
     let ma = a.iter().sum::<f64>() / n;
     let mb = b.iter().sum::<f64>() / n;
@@ -219,6 +246,20 @@ mod tests {
                 prop_assert!(got.is_nan() || (-1.0..=1.0).contains(&got));
             }
         }
+    }
+
+    #[test]
+    fn stuck_after_motion_is_nan() {
+        let mut w = Ac1Window::new(10).unwrap();
+        for i in 0..30 {
+            w.step(libm::sin(i as f64) * 3.0);
+        }
+        let outs: Vec<f64> = (0..30).map(|_| w.step(0.25)).collect();
+        // Once the newest 9 values are identical the y side is constant.
+        assert!(outs[8..].iter().all(|v| v.is_nan()), "{outs:?}");
+        // A jump right after a long constant run: the x side is constant -> NaN (pandas).
+        assert!(w.step(1.0).is_nan());
+        assert!(!w.step(-1.0).is_nan());
     }
 
     #[test]

@@ -202,15 +202,26 @@ impl MonitorConfig {
         Ok(())
     }
 
-    /// Samples from (re)activation until every detector can have an output.
+    /// Warming-up samples after (re)activation: the index (from 0 at activation) of the first
+    /// sample at which every detector can have an output. A detector reports once its window
+    /// saw D values and at least `ceil(min_valid_fraction * D)` of them are finite; the first
+    /// `W + W_AC - 2` values of `E_k` are NaN (detrend and AC1 filling).
     pub fn warmup_samples(&self) -> usize {
-        let ews = self
+        let nan_lead = self
             .signals
             .iter()
-            .map(|s| s.detrend_window + s.ac1_window - 1)
+            .map(|s| s.detrend_window + s.ac1_window - 2)
             .max()
             .unwrap_or(0);
-        ews + self.detector_windows.last().copied().unwrap_or(0) - 1
+        self.detector_windows
+            .iter()
+            .map(|&d| {
+                let min_valid =
+                    (libm::ceil(self.min_valid_fraction * d as f64) as usize).clamp(1, d);
+                d.max(nan_lead + min_valid) - 1
+            })
+            .max()
+            .unwrap_or(0)
     }
 }
 
@@ -255,6 +266,14 @@ mod tests {
             (c.signals[0].detrend_window, c.signals[0].ac1_window),
             (10, 20)
         );
+    }
+
+    #[test]
+    fn warmup_accounts_for_min_valid_fraction() {
+        let mut c = MonitorConfig::preset("cinego").unwrap();
+        assert_eq!(c.warmup_samples(), 749); // window full after 750; 677 finite >= 375
+        c.min_valid_fraction = 1.0;
+        assert_eq!(c.warmup_samples(), 73 + 750 - 1);
     }
 
     #[test]

@@ -3,22 +3,52 @@
 //! The printed formula sums W+1 samples and divides by W; we read it as the W-sample trailing
 //! mean including the current sample (`pandas.Series.rolling(W).mean()`), see docs/algorithm.md.
 //!
-//! O(1) per sample: a running sum updated by add/subtract, recomputed exactly from the ring
-//! every time the ring wraps (every W samples), so rounding error never accumulates beyond one
-//! window's worth of updates however long the flight. Non-finite inputs are counted, kept out
-//! of the sum, and make the output NaN until they leave the window.
+//! O(1) per sample: a Neumaier-compensated running sum updated by add/subtract (so a huge
+//! value entering and leaving the window does not wipe out the small ones), recomputed exactly
+//! from the ring every time the ring wraps (every W samples), so rounding error never
+//! accumulates however long the flight. Non-finite inputs, and values beyond
+//! [`MAX_ABS_INPUT`] (whose squares would overflow downstream), are counted, kept out of the
+//! sum, and make the output NaN until they leave the window. A window of identical values
+//! (stuck telemetry) gives exactly 0, not a rounding residue.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
 use crate::ring::Ring;
 
+/// Largest magnitude treated as data; beyond it a value counts as invalid, like NaN.
+pub const MAX_ABS_INPUT: f64 = 1e150;
+
+/// Neumaier-compensated sum: `value()` is exact to about one rounding of the true sum.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub(crate) struct CompensatedSum {
+    sum: f64,
+    comp: f64,
+}
+
+impl CompensatedSum {
+    pub(crate) fn add(&mut self, x: f64) {
+        let t = self.sum + x;
+        if self.sum.abs() >= x.abs() {
+            self.comp += (self.sum - t) + x;
+        } else {
+            self.comp += (x - t) + self.sum;
+        }
+        self.sum = t;
+    }
+
+    pub(crate) fn value(&self) -> f64 {
+        self.sum + self.comp
+    }
+}
+
 /// Trailing moving-average detrender over `W` samples.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MovingAverageDetrend {
     ring: Ring,
-    sum: f64,
+    sum: CompensatedSum,
     non_finite: usize,
+    run: usize,
 }
 
 impl MovingAverageDetrend {
@@ -29,8 +59,9 @@ impl MovingAverageDetrend {
         }
         Ok(Self {
             ring: Ring::new(window),
-            sum: 0.0,
+            sum: CompensatedSum::default(),
             non_finite: 0,
+            run: 0,
         })
     }
 
@@ -42,16 +73,21 @@ impl MovingAverageDetrend {
     /// Feeds `x`; returns `x - mean(last W)` or NaN while fewer than W samples were seen or
     /// a non-finite value is inside the window.
     pub fn step(&mut self, x: f64) -> f64 {
-        let finite = x.is_finite();
-        if let Some(old) = self.ring.push(if finite { x } else { f64::NAN }) {
+        let valid = x.is_finite() && x.abs() <= MAX_ABS_INPUT;
+        let stored = if valid { x } else { f64::NAN };
+        self.run = match self.ring.newest(0) {
+            Some(prev) if valid && prev == stored => self.run + 1,
+            _ => usize::from(valid),
+        };
+        if let Some(old) = self.ring.push(stored) {
             if old.is_finite() {
-                self.sum -= old;
+                self.sum.add(-old);
             } else {
                 self.non_finite -= 1;
             }
         }
-        if finite {
-            self.sum += x;
+        if valid {
+            self.sum.add(x);
         } else {
             self.non_finite += 1;
         }
@@ -61,24 +97,33 @@ impl MovingAverageDetrend {
         if !self.ring.is_full() || self.non_finite > 0 {
             return f64::NAN;
         }
-        x - self.sum / self.window() as f64
+        if self.run >= self.window() {
+            return 0.0;
+        }
+        x - self.sum.value() / self.window() as f64
     }
 
     fn recompute(&mut self) {
-        self.sum = self.ring.iter().filter(|v| v.is_finite()).sum();
+        let mut s = CompensatedSum::default();
+        for v in self.ring.iter().filter(|v| v.is_finite()) {
+            s.add(v);
+        }
+        self.sum = s;
     }
 
     /// Internal invariants hold (for restored snapshots).
     pub fn is_consistent(&self) -> bool {
         self.ring.is_consistent()
+            && self.run <= self.ring.len()
             && self.non_finite == self.ring.iter().filter(|v| !v.is_finite()).count()
     }
 
     /// Forgets all samples.
     pub fn reset(&mut self) {
         self.ring.clear();
-        self.sum = 0.0;
+        self.sum = CompensatedSum::default();
         self.non_finite = 0;
+        self.run = 0;
     }
 }
 
@@ -97,6 +142,35 @@ mod tests {
         assert!(d.step(1.0).is_nan());
         assert!(d.step(1.0).is_nan());
         assert_eq!(d.step(4.0), 4.0 - 2.0);
+    }
+
+    #[test]
+    fn huge_spike_leaves_no_residue() {
+        let mut d = MovingAverageDetrend::new(3).unwrap();
+        let out: Vec<f64> = [1.0, 2.0, 1e17, 4.0, 5.0, 6.0, 7.0]
+            .iter()
+            .map(|&x| d.step(x))
+            .collect();
+        assert_eq!(&out[5..], &[1.0, 1.0]);
+        let mut d = MovingAverageDetrend::new(3).unwrap();
+        let out: Vec<f64> = [1.0, 2.0, 1e300, 4.0, 5.0, 6.0]
+            .iter()
+            .map(|&x| d.step(x))
+            .collect();
+        assert!(out[2..5].iter().all(|v| v.is_nan())); // 1e300 is beyond MAX_ABS_INPUT
+        assert_eq!(out[5], 1.0);
+    }
+
+    #[test]
+    fn stuck_window_is_exactly_zero() {
+        let mut d = MovingAverageDetrend::new(4).unwrap();
+        for x in [3.0, -7.0, 11.0] {
+            d.step(x);
+        }
+        for _ in 0..10 {
+            d.step(20_000.123);
+        }
+        assert_eq!(d.step(20_000.123), 0.0);
     }
 
     #[test]

@@ -46,6 +46,11 @@ impl ActivityGate {
         }
     }
 
+    /// The configuration.
+    pub fn config(&self) -> &ActivityGateConfig {
+        &self.config
+    }
+
     /// True while active.
     pub fn is_active(&self) -> bool {
         self.active

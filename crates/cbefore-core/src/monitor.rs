@@ -219,6 +219,11 @@ impl Monitor {
         &self.out
     }
 
+    /// Samples fed since construction or [`Monitor::reset`].
+    pub fn samples_seen(&self) -> u64 {
+        self.next_sample
+    }
+
     /// Number of signals K.
     pub fn signal_count(&self) -> usize {
         self.config.signals.len()
@@ -377,8 +382,19 @@ impl Monitor {
     /// configuration. Every size and internal invariant is checked, so corrupt bytes give an
     /// error, never a panic later; on error the monitor is unchanged.
     pub fn restore_state(&mut self, bytes: &[u8]) -> Result<()> {
-        let snap: Snapshot =
-            postcard::from_bytes(bytes).map_err(|e| Error::State(alloc::format!("{e}")))?;
+        let (snap, rest): (Snapshot, &[u8]) =
+            postcard::take_from_bytes(bytes).map_err(|e| Error::State(alloc::format!("{e}")))?;
+        if !rest.is_empty() {
+            return Err(Error::State(alloc::format!(
+                "{} unexpected trailing bytes",
+                rest.len()
+            )));
+        }
+        if snap.gate.config() != &self.config.gate {
+            return Err(Error::State(
+                "gate settings do not match the profile".into(),
+            ));
+        }
         let bad = |what: &str| {
             Err(Error::State(alloc::format!(
                 "{what} does not match the profile"

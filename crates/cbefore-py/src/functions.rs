@@ -2,11 +2,10 @@
 //! AC1, the EWS of a rotor-speed array, and 1-D Wasserstein distance.
 
 use cbefore_core as core_;
-use numpy::{
-    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
-};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
+use crate::convert::{f64_1d, f64_2d, window as win};
 use crate::errors::{input_error, IntoPy};
 use crate::profile::extract_layout;
 
@@ -36,9 +35,10 @@ fn diffs(layout: &core_::MotorLayout, rpm: &PyReadonlyArray2<'_, f64>) -> PyResu
 #[pyfunction]
 fn rotor_speed_differences<'py>(
     py: Python<'py>,
-    rpm: PyReadonlyArray2<'py, f64>,
+    rpm: &Bound<'py, PyAny>,
     layout: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rpm = f64_2d(rpm, "rpm")?;
     let layout = extract_layout(layout)?;
     let d = diffs(&layout, &rpm)?;
     let n = d.len();
@@ -50,10 +50,11 @@ fn rotor_speed_differences<'py>(
 #[pyfunction]
 fn rolling_detrend<'py>(
     py: Python<'py>,
-    x: PyReadonlyArray1<'py, f64>,
-    window: usize,
+    x: &Bound<'py, PyAny>,
+    window: i64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let mut d = core_::MovingAverageDetrend::new(window).py()?;
+    let x = f64_1d(x, "x")?;
+    let mut d = core_::MovingAverageDetrend::new(win(window, "detrend_window")?).py()?;
     let v = x.as_array();
     let out: Vec<f64> = py.detach(|| v.iter().map(|&s| d.step(s)).collect());
     Ok(PyArray1::from_vec(py, out))
@@ -64,10 +65,11 @@ fn rolling_detrend<'py>(
 #[pyfunction]
 fn rolling_ac1<'py>(
     py: Python<'py>,
-    x: PyReadonlyArray1<'py, f64>,
-    window: usize,
+    x: &Bound<'py, PyAny>,
+    window: i64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let mut a = core_::Ac1Window::new(window).py()?;
+    let x = f64_1d(x, "x")?;
+    let mut a = core_::Ac1Window::new(win(window, "ac1_window")?).py()?;
     let v = x.as_array();
     let out: Vec<f64> = py.detach(|| v.iter().map(|&s| a.step(s)).collect());
     Ok(PyArray1::from_vec(py, out))
@@ -78,11 +80,14 @@ fn rolling_ac1<'py>(
 #[pyo3(signature = (rpm, *, layout, detrend_window, ac1_window))]
 fn ews<'py>(
     py: Python<'py>,
-    rpm: PyReadonlyArray2<'py, f64>,
+    rpm: &Bound<'py, PyAny>,
     layout: &Bound<'py, PyAny>,
-    detrend_window: usize,
-    ac1_window: usize,
+    detrend_window: i64,
+    ac1_window: i64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rpm = f64_2d(rpm, "rpm")?;
+    let detrend_window = win(detrend_window, "detrend_window")?;
+    let ac1_window = win(ac1_window, "ac1_window")?;
     let layout = extract_layout(layout)?;
     let d = diffs(&layout, &rpm)?;
     let mut det: Vec<core_::MovingAverageDetrend> = (0..3)
@@ -109,13 +114,15 @@ fn ews<'py>(
 /// 1-Wasserstein distance between two 1-D samples (`scipy.stats.wasserstein_distance`
 /// semantics, unweighted); NaN when either is empty or holds NaN/inf.
 #[pyfunction]
-fn wasserstein_distance(u: PyReadonlyArray1<'_, f64>, v: PyReadonlyArray1<'_, f64>) -> f64 {
+fn wasserstein_distance(u: &Bound<'_, PyAny>, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let u = f64_1d(u, "u")?;
+    let v = f64_1d(v, "v")?;
     let a: Vec<f64> = u.as_array().to_vec();
     let b: Vec<f64> = v.as_array().to_vec();
     if u.len() == 0 || v.len() == 0 {
-        return f64::NAN;
+        return Ok(f64::NAN);
     }
-    core_::wasserstein_1d(&a, &b)
+    Ok(core_::wasserstein_1d(&a, &b))
 }
 
 /// Adds the functions to the module.

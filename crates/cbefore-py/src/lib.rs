@@ -3,6 +3,7 @@
 //! batch calls.
 #![forbid(unsafe_code)]
 
+mod convert;
 mod errors;
 mod functions;
 mod monitor;

@@ -6,6 +6,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUnty
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
+use crate::convert::{bool_1d, f64_1d, f64_2d};
 use crate::errors::{input_error, IntoPy};
 use crate::profile::Profile;
 
@@ -321,11 +322,7 @@ impl Monitor {
     /// Samples processed since construction or `reset`.
     #[getter]
     fn samples_seen(&self) -> u64 {
-        self.inner.output().sample
-            + u64::from(
-                self.inner.output().sample > 0
-                    || self.inner.output().state != core_::MonitorState::Inactive,
-            )
+        self.inner.samples_seen()
     }
 
     /// Feeds one sample (ESC order of the layout) with the armed flag if known.
@@ -343,9 +340,11 @@ impl Monitor {
     fn run(
         &mut self,
         py: Python<'_>,
-        rpm: PyReadonlyArray2<'_, f64>,
-        armed: Option<PyReadonlyArray1<'_, bool>>,
+        rpm: &Bound<'_, PyAny>,
+        armed: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<RunResult> {
+        let rpm = f64_2d(rpm, "rpm")?;
+        let armed = bool_1d(armed, "armed")?;
         let motors = self.inner.layout().motor_count();
         check_rpm(&rpm, motors, self.inner.layout().name())?;
         let n = rpm.shape()[0];
@@ -578,10 +577,13 @@ impl StreamMonitor {
     fn push_many(
         &mut self,
         py: Python<'_>,
-        t_s: PyReadonlyArray1<'_, f64>,
-        rpm: PyReadonlyArray2<'_, f64>,
-        armed: Option<PyReadonlyArray1<'_, bool>>,
+        t_s: &Bound<'_, PyAny>,
+        rpm: &Bound<'_, PyAny>,
+        armed: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<RunResult> {
+        let t_s = f64_1d(t_s, "t_s")?;
+        let rpm = f64_2d(rpm, "rpm")?;
+        let armed = bool_1d(armed, "armed")?;
         let motors = self.inner.monitor().layout().motor_count();
         check_rpm(&rpm, motors, self.inner.monitor().layout().name())?;
         let n = rpm.shape()[0];
@@ -601,9 +603,7 @@ impl StreamMonitor {
             inner.monitor().window_count(),
         );
         let cols = py.detach(|| -> Result<Columns, core_::Error> {
-            let rate = inner.monitor().config().sample_rate_hz;
             let mut cols = Columns::with_capacity((n as f64 * 1.1) as usize + 16, k, d);
-            let _ = rate;
             let mut row_buf = vec![0.0; motors];
             let mut was_slow = inner.health() == core_::InputHealth::TooSlow;
             for (i, row) in view.rows().into_iter().enumerate() {

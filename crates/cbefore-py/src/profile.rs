@@ -3,9 +3,9 @@
 use std::collections::HashMap;
 
 use cbefore_core as core_;
-use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
 
+use crate::convert::{f64_1d, window as win};
 use crate::errors::{config_error, IntoPy};
 
 /// A reference distribution of an early-warning signal.
@@ -17,15 +17,16 @@ pub struct Reference {
 
 #[pymethods]
 impl Reference {
-    /// Empirical reference from samples (compressed to `max_atoms` equal-mass atoms when given).
+    /// Empirical reference from samples (compressed to `max_atoms` equal-mass atoms when given;
+    /// `None` or 0 keeps every sample). Non-finite samples are an error.
     #[staticmethod]
     #[pyo3(signature = (samples, max_atoms=None))]
-    fn empirical(samples: PyReadonlyArray1<'_, f64>, max_atoms: Option<usize>) -> PyResult<Self> {
-        let s = samples
-            .as_slice()
-            .map_err(|e| config_error(e.to_string()))?;
+    fn empirical(samples: &Bound<'_, PyAny>, max_atoms: Option<usize>) -> PyResult<Self> {
+        let samples = f64_1d(samples, "samples")?;
+        let s: Vec<f64> = samples.as_array().to_vec();
+        let max_atoms = max_atoms.filter(|&k| k > 0);
         Ok(Self {
-            inner: core_::Reference::empirical(s, max_atoms).py()?,
+            inner: core_::Reference::empirical(&s, max_atoms).py()?,
         })
     }
 
@@ -84,8 +85,10 @@ impl Reference {
     }
 
     /// Exact 1-Wasserstein distance between the empirical distribution of `values` and this
-    /// reference. NaN values are left out; NaN when none remain.
-    fn distance(&self, values: PyReadonlyArray1<'_, f64>) -> f64 {
+    /// reference. Non-finite values (NaN, +-inf) are left out, as in a detector window; NaN
+    /// when none remain.
+    fn distance(&self, values: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let values = f64_1d(values, "values")?;
         let mut v: Vec<f64> = values
             .as_array()
             .iter()
@@ -93,7 +96,7 @@ impl Reference {
             .filter(|x| x.is_finite())
             .collect();
         v.sort_by(f64::total_cmp);
-        self.inner.w1_to_sorted(&v)
+        Ok(self.inner.w1_to_sorted(&v))
     }
 
     fn __repr__(&self) -> String {
@@ -188,41 +191,64 @@ impl MotorLayout {
     }
 }
 
-/// A reference given as a Reference, samples, or a per-signal mapping of either.
-#[derive(FromPyObject)]
-pub enum RefArg<'py> {
-    /// One reference for every signal.
-    Ref(Reference),
-    /// Per signal (`u_p`, `u_q`, `u_r` or a full label).
-    Map(HashMap<String, RefOne<'py>>),
-    /// Samples for every signal.
-    Samples(PyReadonlyArray1<'py, f64>),
-}
-
-/// One signal's reference.
-#[derive(FromPyObject)]
-pub enum RefOne<'py> {
+/// One signal's reference: a Reference or samples.
+pub enum RefOne {
     /// A Reference.
     Ref(Reference),
-    /// Samples.
-    Samples(PyReadonlyArray1<'py, f64>),
+    /// Finite samples of E_k.
+    Samples(Vec<f64>),
 }
 
-fn samples_ref(
-    a: &PyReadonlyArray1<'_, f64>,
-    max_atoms: Option<usize>,
-) -> PyResult<core_::Reference> {
-    let v: Vec<f64> = a
-        .as_array()
-        .iter()
-        .copied()
-        .filter(|x| x.is_finite())
-        .collect();
-    core_::Reference::empirical(&v, max_atoms).py()
+/// A reference given as a Reference, samples, or a per-signal mapping of either.
+pub enum RefArg {
+    /// One for every signal.
+    All(RefOne),
+    /// Per signal (`u_p`, `u_q`, `u_r` or a full label).
+    Map(HashMap<String, RefOne>),
+}
+
+fn ref_one(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<RefOne> {
+    if let Ok(r) = obj.extract::<Reference>() {
+        return Ok(RefOne::Ref(r));
+    }
+    let a = f64_1d(obj, what).map_err(|e| {
+        config_error(format!(
+            "`{what}` must be a Reference, samples, or a mapping of signal -> either ({e})"
+        ))
+    })?;
+    Ok(RefOne::Samples(
+        a.as_array()
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect(),
+    ))
+}
+
+fn ref_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<RefArg> {
+    if let Ok(d) = obj.cast::<pyo3::types::PyDict>() {
+        let mut m = HashMap::new();
+        for (k, v) in d.iter() {
+            let key: String = k
+                .extract()
+                .map_err(|_| config_error(format!("`{what}` keys must be signal names")))?;
+            let one = ref_one(&v, &format!("{what}[{key}]"))?;
+            m.insert(key, one);
+        }
+        return Ok(RefArg::Map(m));
+    }
+    Ok(RefArg::All(ref_one(obj, what)?))
+}
+
+fn one_to_ref(one: &RefOne, max_atoms: Option<usize>) -> PyResult<core_::Reference> {
+    match one {
+        RefOne::Ref(r) => Ok(r.inner.clone()),
+        RefOne::Samples(v) => core_::Reference::empirical(v, max_atoms).py(),
+    }
 }
 
 fn resolve(
-    arg: Option<RefArg<'_>>,
+    arg: Option<RefArg>,
     specs: &[core_::EwsSpec],
     what: &str,
     max_atoms: Option<usize>,
@@ -233,9 +259,8 @@ fn resolve(
             Some(d) => Ok(vec![d.clone(); specs.len()]),
             None => Err(config_error(format!("`{what}` reference is required"))),
         },
-        Some(RefArg::Ref(r)) => Ok(vec![r.inner; specs.len()]),
-        Some(RefArg::Samples(a)) => {
-            let r = samples_ref(&a, max_atoms)?;
+        Some(RefArg::All(one)) => {
+            let r = one_to_ref(&one, max_atoms)?;
             Ok(vec![r; specs.len()])
         }
         Some(RefArg::Map(m)) => {
@@ -253,16 +278,13 @@ fn resolve(
                 .iter()
                 .map(|s| {
                     let one = m.get(&s.label()).or_else(|| m.get(s.signal.name()));
-                    match one {
-                        Some(RefOne::Ref(r)) => Ok(r.inner.clone()),
-                        Some(RefOne::Samples(a)) => samples_ref(a, max_atoms),
-                        None => match default {
-                            Some(d) => Ok(d.clone()),
-                            None => Err(config_error(format!(
-                                "`{what}` has no entry for signal `{}`",
-                                s.label()
-                            ))),
-                        },
+                    match (one, default) {
+                        (Some(one), _) => one_to_ref(one, max_atoms),
+                        (None, Some(d)) => Ok(d.clone()),
+                        (None, None) => Err(config_error(format!(
+                            "`{what}` has no entry for signal `{}`",
+                            s.label()
+                        ))),
                     }
                 })
                 .collect()
@@ -295,14 +317,14 @@ impl Profile {
     fn from_preset(
         preset: &str,
         layout: &Bound<'_, PyAny>,
-        nominal: RefArg<'_>,
-        loc: Option<RefArg<'_>>,
+        nominal: &Bound<'_, PyAny>,
+        loc: Option<&Bound<'_, PyAny>>,
         rate_hz: Option<f64>,
         name: Option<String>,
         threshold: Option<f64>,
-        detector_windows: Option<Vec<usize>>,
-        detrend_window: Option<usize>,
-        ac1_window: Option<usize>,
+        detector_windows: Option<Vec<i64>>,
+        detrend_window: Option<i64>,
+        ac1_window: Option<i64>,
         signals: Option<Vec<String>>,
         idle_speed: Option<f64>,
         settle_time_s: Option<f64>,
@@ -321,8 +343,15 @@ impl Profile {
             config.threshold = t;
         }
         if let Some(w) = detector_windows {
-            config.detector_windows = w;
+            config.detector_windows = w
+                .into_iter()
+                .map(|v| win(v, "detector_windows"))
+                .collect::<PyResult<Vec<_>>>()?;
         }
+        let detrend_window = detrend_window
+            .map(|v| win(v, "detrend_window"))
+            .transpose()?;
+        let ac1_window = ac1_window.map(|v| win(v, "ac1_window")).transpose()?;
         if let Some(names) = signals {
             let template = config.signals[0];
             config.signals = names
@@ -355,6 +384,11 @@ impl Profile {
         }
         config.validate().py()?;
         let assumed = core_::Reference::uniform(0.9, 1.0).py()?;
+        let nominal = ref_arg(nominal, "nominal")?;
+        let loc = match loc {
+            Some(l) if !l.is_none() => Some(ref_arg(l, "loc")?),
+            _ => None,
+        };
         let noms = resolve(Some(nominal), &config.signals, "nominal", max_atoms, None)?;
         let locs = resolve(loc, &config.signals, "loc", max_atoms, Some(&assumed))?;
         let refs = locs
