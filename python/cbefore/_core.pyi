@@ -1,7 +1,7 @@
 """Type stubs of the native module ``cbefore._core`` (checked by ``mypy.stubtest`` in CI)."""
 
 from collections.abc import Mapping
-from typing import Any, final
+from typing import Any, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
@@ -31,8 +31,6 @@ BUILTIN_LAYOUTS: list[str]
 PROFILE_VERSION: int
 
 _F64 = npt.NDArray[np.float64]
-_RefOne = "Reference | npt.ArrayLike"
-_RefArg = "Reference | npt.ArrayLike | Mapping[str, Reference | npt.ArrayLike]"
 
 @final
 class Reference:
@@ -52,6 +50,9 @@ class Reference:
     def compression_w1(self) -> float: ...
     def quantile(self, u: float) -> float: ...
     def distance(self, values: npt.ArrayLike) -> float: ...
+
+_RefOne: TypeAlias = Reference | npt.ArrayLike
+_RefArg: TypeAlias = Reference | npt.ArrayLike | Mapping[str, _RefOne]
 
 @final
 class MotorLayout:
