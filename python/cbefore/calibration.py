@@ -1,0 +1,260 @@
+"""Calibration: reference distributions of the early-warning signals from flights.
+
+* Nominal reference ``N_Ek``: every finite ``E_k`` value of the nominal flights while the
+  monitor is active (the activity gate excludes idle, spin-up and landing; the AC1 warm-up is
+  NaN and so excluded too).
+* LOC reference ``L_Ek``: data-driven from the ``E_k`` values at the labelled LOC moments of LOC
+  flights: the values over the span of the LOC-sensitive (largest) detector window ending at
+  the LOC label, i.e. what that detector sees when LOC happens; or, without LOC flights, the
+  paper's assumed uniform [0.9, 1.0].
+
+``E_k`` is computed by the same streaming path the monitor uses (resampler + monitor), so a
+profile calibrated here matches what ``replay`` and the daemon compute.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from cbefore._core import Profile, Reference, StreamMonitor
+from cbefore.errors import ConfigError, LogReadError, TelemetryTooSlowError
+from cbefore.labels import labels_for
+from cbefore.profiles import builtin_profile
+from cbefore.sources.base import RotorSpeedLog
+
+__all__ = [
+    "Calibration",
+    "EwsTrace",
+    "SignalSummary",
+    "calibrate",
+    "ews_trace",
+]
+
+FloatArray = npt.NDArray[np.float64]
+_INACTIVE = 0
+
+
+@dataclass(frozen=True)
+class EwsTrace:
+    """``E_k`` of one log on the monitor's uniform grid."""
+
+    t_s: FloatArray
+    ews: FloatArray  # (N, K)
+    state: npt.NDArray[np.uint8]
+
+    @property
+    def active(self) -> npt.NDArray[np.bool_]:
+        """Rows where the activity gate let the monitor run."""
+        return np.asarray(self.state != _INACTIVE)
+
+
+def ews_trace(log: RotorSpeedLog, profile: Profile, *, method: str = "linear") -> EwsTrace:
+    """Runs ``log`` through the streaming path of ``profile`` and returns its ``E_k``.
+
+    Raises TelemetryTooSlowError when the log is slower than the profile's rate needs.
+    """
+    sm = StreamMonitor(profile, method=method)
+    armed = log.armed_at(log.t_s)
+    res = sm.push_many(log.t_s, log.rpm, armed)
+    if any(kind == "too_slow" for _, kind in res.events) and len(res) < 0.5 * log.n_samples:
+        raise TelemetryTooSlowError(
+            log.path, sm.measured_rate_hz or log.measured_rate_hz, sm.required_rate_hz
+        )
+    return EwsTrace(t_s=np.asarray(res.t), ews=np.asarray(res.ews), state=np.asarray(res.state))
+
+
+@dataclass(frozen=True)
+class SignalSummary:
+    """Report line of one signal."""
+
+    label: str
+    nominal_n: int
+    nominal_median: float
+    nominal_q25: float
+    nominal_q75: float
+    nominal_p95: float
+    loc_n: int  # 0: assumed LOC distribution
+    loc_median: float | None
+
+
+@dataclass
+class Calibration:
+    """Result of :func:`calibrate`."""
+
+    profile: Profile
+    summaries: list[SignalSummary]
+    nominal_flights: list[str]
+    loc_flights: list[str]
+    skipped: list[str] = field(default_factory=list)
+
+    def report(self) -> str:
+        """Human-readable report."""
+        p = self.profile
+        lines = [
+            f"profile {p.name!r}: {p.sample_rate_hz:g} Hz, layout {p.layout.name}, "
+            f"windows {p.detector_windows}, threshold {p.threshold}",
+            f"nominal flights: {len(self.nominal_flights)}; LOC flights: {len(self.loc_flights)}"
+            + (f"; skipped: {len(self.skipped)}" if self.skipped else ""),
+            f"{'signal':<16} {'nominal n':>9} {'median':>7} {'IQR':>13} {'p95':>6}   LOC reference",
+        ]
+        for s in self.summaries:
+            loc = (
+                f"data-driven, n={s.loc_n}, median {s.loc_median:.2f}"
+                if s.loc_n and s.loc_median is not None
+                else "assumed U[0.9, 1.0]"
+            )
+            lines.append(
+                f"{s.label:<16} {s.nominal_n:>9} {s.nominal_median:>7.2f} "
+                f"[{s.nominal_q25:>5.2f}, {s.nominal_q75:>5.2f}] {s.nominal_p95:>6.2f}   {loc}"
+            )
+        far = [s.label for s in self.summaries if abs(s.nominal_median - 0.5) > 0.25]
+        lines.append(
+            "note: the paper advises EWS whose nominal distribution is centred near 0.5 "
+            "(promotes tipping-point sensitivity)"
+            + (
+                f"; far from it: {', '.join(far)} (try another detrend window)"
+                if far
+                else "; all signals are within 0.25 of it"
+            )
+        )
+        for s in self.skipped:
+            lines.append(f"skipped: {s}")
+        return "\n".join(lines)
+
+
+def _finite_rows(e: FloatArray) -> FloatArray:
+    return e[np.isfinite(e)]
+
+
+def calibrate(
+    nominal: Sequence[RotorSpeedLog],
+    loc: Sequence[RotorSpeedLog] = (),
+    *,
+    preset: str,
+    layout: str,
+    rate_hz: float | None = None,
+    signals: Sequence[str] | None = None,
+    idle_speed: float | None = None,
+    settle_time_s: float | None = None,
+    max_atoms: int = 1000,
+    loc_window_s: float | None = None,
+    method: str = "linear",
+    name: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Calibration:
+    """Builds a profile whose references come from ``nominal`` (and ``loc``) flights.
+
+    ``loc_window_s`` (default: the largest detector window's duration) is how far before the
+    LOC label the data-driven LOC reference reaches.
+    """
+    if not nominal:
+        raise ConfigError("calibration needs at least one nominal flight")
+    base = builtin_profile(
+        preset, layout=layout, rate_hz=rate_hz, idle_speed=idle_speed, settle_time_s=settle_time_s
+    )
+    sig_list = list(signals) if signals else [s for s, _, _ in base.ews_specs]
+    # A profile with the final EWS settings; its references are placeholders (E_k does not
+    # depend on them).
+    shaped = Profile.from_preset(
+        preset,
+        layout=layout,
+        nominal=Reference.uniform(-1.0, 1.0),
+        rate_hz=rate_hz,
+        signals=sig_list,
+        idle_speed=idle_speed,
+        settle_time_s=settle_time_s,
+    )
+    labels_k = [s for s, _, _ in shaped.ews_specs]
+    rate = shaped.sample_rate_hz
+    span = loc_window_s if loc_window_s is not None else shaped.detector_windows[-1] / rate
+    if not span > 0:
+        raise ConfigError(f"loc_window_s = {span}; allowed: > 0 s")
+
+    nom_vals: list[list[FloatArray]] = [[] for _ in labels_k]
+    used_nom: list[str] = []
+    skipped: list[str] = []
+    for log in nominal:
+        name_i = f"{log.path}#{log.index}"
+        if progress:
+            progress(f"nominal {name_i}")
+        tr = ews_trace(log, shaped, method=method)
+        act = tr.active
+        for k in range(len(labels_k)):
+            nom_vals[k].append(_finite_rows(tr.ews[act, k]))
+        used_nom.append(name_i)
+    loc_vals: list[list[FloatArray]] = [[] for _ in labels_k]
+    used_loc: list[str] = []
+    for log in loc:
+        name_i = f"{log.path}#{log.index}"
+        lab = labels_for(log)
+        if lab.loc_time_s is None:
+            raise LogReadError(log.path, "given as a LOC flight but has no LOC label")
+        if progress:
+            progress(f"LOC {name_i}")
+        tr = ews_trace(log, shaped, method=method)
+        sel = tr.active & (tr.t_s <= lab.loc_time_s) & (tr.t_s > lab.loc_time_s - span)
+        got = [_finite_rows(tr.ews[sel, k]) for k in range(len(labels_k))]
+        if min(g.size for g in got) == 0:
+            skipped.append(f"{name_i}: no E_k values before its LOC label (too short to warm up)")
+            continue
+        for k in range(len(labels_k)):
+            loc_vals[k].append(got[k])
+        used_loc.append(name_i)
+    nom_cat = [np.concatenate(v) if v else np.empty(0) for v in nom_vals]
+    for lab_k, v in zip(labels_k, nom_cat, strict=True):
+        if v.size < 10:
+            raise ConfigError(
+                f"nominal flights gave only {v.size} finite E_k values for {lab_k}; "
+                "need longer active flight (check the layout and activity gate)"
+            )
+    loc_cat = [np.concatenate(v) for v in loc_vals] if used_loc else None
+    provenance = (
+        f"calibrated on {len(used_nom)} nominal flight(s) "
+        f"({sum(v.size for v in nom_cat)} E_k values)"
+        + (
+            f" and {len(used_loc)} LOC flight(s) (last {span:g} s before the label)"
+            if used_loc
+            else "; LOC reference assumed U[0.9, 1.0]"
+        )
+    )
+    profile = Profile.from_preset(
+        preset,
+        layout=layout,
+        nominal={s: v for s, v in zip(labels_k, nom_cat, strict=True)},
+        loc=({s: v for s, v in zip(labels_k, loc_cat, strict=True)} if loc_cat else None),
+        rate_hz=rate_hz,
+        signals=sig_list,
+        idle_speed=idle_speed,
+        settle_time_s=settle_time_s,
+        max_atoms=max_atoms,
+        name=name or f"{preset} calibrated ({'data-driven' if loc_cat else 'assumed'} LOC)",
+        provenance=provenance,
+    )
+    summaries = []
+    for k, lab_k in enumerate(labels_k):
+        v = nom_cat[k]
+        q25, med, q75, p95 = np.percentile(v, [25, 50, 75, 95])
+        lv = loc_cat[k] if loc_cat else None
+        summaries.append(
+            SignalSummary(
+                label=profile.signals[k],
+                nominal_n=int(v.size),
+                nominal_median=float(med),
+                nominal_q25=float(q25),
+                nominal_q75=float(q75),
+                nominal_p95=float(p95),
+                loc_n=int(lv.size) if lv is not None else 0,
+                loc_median=float(np.median(lv)) if lv is not None else None,
+            )
+        )
+    return Calibration(
+        profile=profile,
+        summaries=summaries,
+        nominal_flights=used_nom,
+        loc_flights=used_loc,
+        skipped=skipped,
+    )
