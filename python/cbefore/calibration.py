@@ -235,7 +235,7 @@ def calibrate(
         provenance=provenance,
     )
     summaries = []
-    for k, lab_k in enumerate(labels_k):
+    for k in range(len(labels_k)):
         v = nom_cat[k]
         q25, med, q75, p95 = np.percentile(v, [25, 50, 75, 95])
         lv = loc_cat[k] if loc_cat else None
