@@ -121,8 +121,7 @@ class Calibration:
                 else "; all signals are within 0.25 of it"
             )
         )
-        for s in self.skipped:
-            lines.append(f"skipped: {s}")
+        lines.extend(f"skipped: {why}" for why in self.skipped)
         return "\n".join(lines)
 
 
