@@ -15,6 +15,7 @@ from cbefore.sim.dynamics import PHYSICS_HZ, FloatArray, run_closed_loop
 from cbefore.sim.platforms import Platform, get_platform
 from cbefore.sim.scenarios import draw_params, make_commands, rng_for
 from cbefore.sim.telemetry import esc_telemetry_rpm
+from cbefore.sources.base import RotorSpeedLog
 
 __all__ = ["LAYOUT", "Flight", "simulate"]
 
@@ -79,6 +80,21 @@ class Flight:
             "n_samples": len(self.t_s),
             "params": dict(self.params),
         }
+
+    def to_log(self) -> RotorSpeedLog:
+        """The flight as a reader would return it (for calibration and evaluation in memory);
+        its ``path`` names the flight (``sim:<scenario>/<platform>/<seed>``)."""
+        return RotorSpeedLog(
+            path=f"sim:{self.scenario}/{self.platform}/{self.seed}",
+            format="sim",
+            index=0,
+            t_s=self.t_s,
+            rpm=self.rpm,
+            motor_order="betaflight",
+            attitude=(self.t_s, self.roll_deg, self.pitch_deg),
+            armed=(self.t_s, self.armed),
+            meta={"labels": self.labels},
+        )
 
 
 def _euler_deg(quat: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
