@@ -9,8 +9,6 @@ its content, and writes it when given a path.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
-from typing import Any
 
 import matplotlib
 
@@ -107,6 +105,6 @@ def plot_monitor_run(
     return fig
 
 
-def close(fig: Figure | Sequence[Figure] | Any) -> None:
-    """Closes figures (matplotlib keeps them alive otherwise)."""
+def close(fig: Figure) -> None:
+    """Closes a figure (pyplot keeps figures alive otherwise)."""
     plt.close(fig)
