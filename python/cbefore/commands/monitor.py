@@ -1,0 +1,215 @@
+"""``cbefore monitor``: run the monitor live on a companion computer, next to the autopilot.
+
+Connects to the autopilot over MAVLink (pymavlink connection strings), waits for its HEARTBEAT
+(PX4 or ArduPilot multirotor), requests the ESC telemetry the profile needs with
+MAV_CMD_SET_MESSAGE_INTERVAL (PX4: ESC_STATUS #291; ArduPilot: ESC_TELEMETRY_1_TO_4 #11030, plus
+ATTITUDE for its clock), feeds the rotor speeds on the autopilot's clock to the monitor and
+publishes the result as MAVLink component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) with the
+autopilot's system id:
+
+  HEARTBEAT 1 Hz      system_status BOOT (waiting), STANDBY (inactive, warming up),
+                      ACTIVE (nominal, forecast, LOC), CRITICAL (degraded); custom_mode = state
+  STATUSTEXT          on state changes: LOC CRITICAL, forecast WARNING ("cbefore: LOC in
+                      0.42s"), too slow / no telemetry WARNING, gap / link lost NOTICE, others
+                      INFO; rate-limited and de-duplicated
+  NAMED_VALUE_FLOAT   10 Hz: cbf_dtloc (s, -1 = none), cbf_p (largest window probability),
+                      cbf_state (state code)
+  --events FILE       one JSON line per state change (flushed per line)
+
+Connection strings: udpin:127.0.0.1:14550 (default; a bare port or empty host also binds
+loopback, 0.0.0.0 only when given and then with a warning), udpout:HOST:PORT, tcp:HOST:PORT
+(reconnects with backoff), tcpin:HOST:PORT, /dev/ttyACM0,921600 (serial device and baud).
+
+Telemetry slower than the profile needs is reported (stderr and STATUSTEXT, state degraded) and
+never upsampled; use --rate HZ with --preset for a slower link. SIGINT/SIGTERM flush the event
+log and exit 0. See docs/deployment.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import cbefore
+from cbefore.daemon.core import DaemonConfig
+from cbefore.daemon.link import DEFAULT_CONNECT, parse_connect
+from cbefore.daemon.runner import RunnerOptions, run_daemon
+from cbefore.errors import ConfigError
+from cbefore.profiles import builtin_profile, load_profile
+
+__all__ = ["build_options", "load_signing_key", "register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Adds the ``monitor`` command to the CLI's subparsers."""
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "monitor",
+        help="live daemon: read ESC telemetry over MAVLink, publish LOC warnings",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        default=DEFAULT_CONNECT,
+        help=f"pymavlink connection string (default {DEFAULT_CONNECT})",
+    )
+    p.add_argument("--baud", type=int, default=921600, help="serial baud rate (default 921600)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--profile", metavar="FILE", help="profile JSON (cbefore calibrate)")
+    src.add_argument("--preset", help=f"built-in preset ({', '.join(cbefore.PRESETS)})")
+    p.add_argument(
+        "--layout",
+        help="motor layout naming the autopilot's ESC order (required with --preset); "
+        f"built-in: {', '.join(cbefore.BUILTIN_LAYOUTS)}",
+    )
+    p.add_argument(
+        "--rate",
+        metavar="HZ",
+        help="with --preset: rescale its windows to HZ (keeping durations); the default keeps "
+        "the preset's rate and reports slower telemetry as too slow",
+    )
+    p.add_argument("--idle-rpm", type=float, help="with --preset: idle speed of the gate, RPM")
+    p.add_argument("--events", metavar="OUT.jsonl", help="append one JSON line per state change")
+    p.add_argument(
+        "--target-system",
+        type=int,
+        metavar="ID",
+        help="monitor only this autopilot system id (default: the first multirotor autopilot "
+        "heard); traffic from other system ids is ignored either way",
+    )
+    p.add_argument(
+        "--source-system",
+        type=int,
+        metavar="ID",
+        help="system id of what the daemon sends (default: the autopilot's)",
+    )
+    key = p.add_mutually_exclusive_group()
+    key.add_argument(
+        "--signing-key",
+        metavar="HEX",
+        help="sign what the daemon sends (MAVLink 2 signing) with this 32-byte key, 64 hex "
+        "digits (visible in the process list: prefer --signing-key-file)",
+    )
+    key.add_argument(
+        "--signing-key-file",
+        metavar="FILE",
+        help="file holding the signing key (64 hex digits, or 32 raw bytes)",
+    )
+    p.add_argument("--signing-link-id", type=int, default=0, help="signing link id (0-255)")
+    p.add_argument(
+        "--attitude-rate",
+        type=float,
+        default=50.0,
+        metavar="HZ",
+        help="ATTITUDE rate requested from PX4 (ArduPilot: the ESC rate, its clock source)",
+    )
+    p.add_argument(
+        "--tick-ms",
+        type=float,
+        default=10.0,
+        help="gap timer period, ms (default 10: a telemetry gap is degraded within ~60 ms)",
+    )
+    p.add_argument(
+        "--link-timeout",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="no traffic from the autopilot for S seconds = link lost (default 3)",
+    )
+    p.add_argument(
+        "--max-runtime", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)"
+    )
+    p.set_defaults(func=run)
+
+
+def _profile(args: argparse.Namespace) -> cbefore.Profile:
+    if args.profile:
+        if args.rate is not None or args.idle_rpm is not None:
+            raise ConfigError("--rate and --idle-rpm apply to --preset, not to --profile")
+        prof = load_profile(args.profile)
+        if args.layout and args.layout != prof.layout.name:
+            raise ConfigError(
+                f"--layout {args.layout} differs from the profile's layout {prof.layout.name}"
+            )
+        return prof
+    if not args.preset:
+        raise ConfigError("give --preset NAME or --profile FILE")
+    if not args.layout:
+        raise ConfigError(
+            "--layout is required with --preset (ESC numbering differs between autopilots); "
+            f"built-in: {', '.join(cbefore.BUILTIN_LAYOUTS)}"
+        )
+    rate: float | None = None
+    if args.rate is not None:
+        try:
+            rate = float(args.rate)
+        except ValueError as e:
+            raise ConfigError(f"--rate must be a number of Hz, got {args.rate!r}") from e
+        if not math.isfinite(rate) or rate <= 0:
+            raise ConfigError(f"--rate must be positive, got {args.rate!r}")
+    return builtin_profile(args.preset, layout=args.layout, rate_hz=rate, idle_speed=args.idle_rpm)
+
+
+_HEX64 = re.compile(r"^[0-9a-fA-F]{64}$")
+
+
+def load_signing_key(hex_key: str | None, key_file: str | None) -> bytes | None:
+    """The 32-byte signing key from ``--signing-key`` or ``--signing-key-file``."""
+    if hex_key is not None:
+        if not _HEX64.match(hex_key.strip()):
+            raise ConfigError("--signing-key must be 64 hex digits (32 bytes)")
+        return bytes.fromhex(hex_key.strip())
+    if key_file is not None:
+        try:
+            raw = Path(key_file).read_bytes()
+        except OSError as e:
+            raise ConfigError(f"--signing-key-file {key_file}: {e.strerror}") from e
+        text = raw.strip()
+        if _HEX64.match(text.decode("ascii", "replace")):
+            return bytes.fromhex(text.decode("ascii"))
+        if len(raw) == 32:
+            return raw
+        raise ConfigError(f"--signing-key-file {key_file}: expected 64 hex digits or 32 raw bytes")
+    return None
+
+
+def _id(value: int | None, what: str, lo: int = 1) -> int | None:
+    if value is not None and not lo <= value <= 255:
+        raise ConfigError(f"{what} must be {lo}..255, got {value}")
+    return value
+
+
+def build_options(args: argparse.Namespace) -> RunnerOptions:
+    """Runner options from parsed arguments (validated)."""
+    spec = parse_connect(args.connect, args.baud)
+    if not 1.0 <= args.tick_ms <= 50.0:
+        raise ConfigError("--tick-ms must be 1..50 (the gap must show within 100 ms)")
+    if args.attitude_rate <= 0 or args.link_timeout <= 0:
+        raise ConfigError("--attitude-rate and --link-timeout must be positive")
+    cfg = DaemonConfig(
+        target_system=_id(args.target_system, "--target-system"),
+        tick_s=args.tick_ms / 1000.0,
+        attitude_hz=args.attitude_rate,
+        link_timeout_s=args.link_timeout,
+    )
+    link_id = _id(args.signing_link_id, "--signing-link-id", 0)
+    return RunnerOptions(
+        spec=spec,
+        events=args.events,
+        source_system=_id(args.source_system, "--source-system"),
+        signing_key=load_signing_key(args.signing_key, args.signing_key_file),
+        signing_link_id=link_id or 0,
+        config=cfg,
+        max_runtime_s=args.max_runtime,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``cbefore monitor``."""
+    profile = _profile(args)
+    opts = build_options(args)
+    return run_daemon(profile, opts)

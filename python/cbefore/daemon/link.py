@@ -1,0 +1,184 @@
+"""MAVLink connection strings and pymavlink connections for the daemon.
+
+:func:`parse_connect` checks a pymavlink-style connection string and makes listening sockets
+default to loopback: ``udpin:14550``, ``udpin::14550`` and ``udp::14550`` bind 127.0.0.1; only an
+explicit address binds elsewhere (``udpin:0.0.0.0:14550`` binds every interface, and
+:attr:`LinkSpec.warning` says so). :class:`Link` opens the connection with cbefore's dialect
+(ESC_STATUS #291) as component 191 and reads raw bytes without blocking; a TCP link that closes
+raises :class:`LinkClosed` so the runner can reconnect with backoff.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import ipaddress
+import os
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+from cbefore.errors import ConfigError
+from cbefore.sources._dialect import DIALECT_NAME, load_dialect
+
+__all__ = ["DEFAULT_CONNECT", "Link", "LinkClosed", "LinkSpec", "parse_connect"]
+
+#: Connection string when none is given: PX4/ArduPilot/mavlink-router forward here.
+DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
+_LOOPBACK = "127.0.0.1"
+
+
+class LinkClosed(Exception):
+    """The link went away (TCP peer closed or reset)."""
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """A checked connection: ``kind`` udpin/udpout/tcp/tcpin/serial, pymavlink ``url``."""
+
+    kind: str
+    url: str
+    host: str = ""
+    port: int = 0
+    baud: int = 921600
+    warning: str | None = None
+
+    @property
+    def reconnects(self) -> bool:
+        """Whether the runner reopens this link when it closes (TCP client)."""
+        return self.kind == "tcp"
+
+
+def _split_host_port(rest: str, what: str) -> tuple[str, int]:
+    if rest.count(":") == 0:
+        host, port_s = "", rest
+    else:
+        host, _, port_s = rest.rpartition(":")
+    try:
+        port = int(port_s)
+    except ValueError as e:
+        raise ConfigError(f"{what}: port must be a number, got {port_s!r}") from e
+    if not 0 < port < 65536:
+        raise ConfigError(f"{what}: port {port} out of range")
+    return host, port
+
+
+def _exposed(host: str) -> bool:
+    try:
+        return not ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host not in ("localhost",)
+
+
+def parse_connect(url: str, baud: int = 921600) -> LinkSpec:
+    """Checks ``url`` (pymavlink syntax) and applies the loopback default of listeners."""
+    u = url.strip()
+    if not u:
+        raise ConfigError("--connect is empty")
+    if u.startswith("/dev/") or u.startswith("serial:") or u.upper().startswith("COM"):
+        dev = u.removeprefix("serial:")
+        for sep in (",", ":"):
+            if sep in dev:
+                dev, _, b = dev.rpartition(sep)
+                try:
+                    baud = int(b)
+                except ValueError as e:
+                    raise ConfigError(f"--connect {url}: baud must be a number, got {b!r}") from e
+                break
+        if baud <= 0:
+            raise ConfigError(f"--connect {url}: baud must be positive")
+        return LinkSpec("serial", dev, baud=baud)
+    scheme, sep, rest = u.partition(":")
+    if not sep:
+        raise ConfigError(
+            f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+            "tcpin:HOST:PORT or a serial device (/dev/ttyACM0,921600)"
+        )
+    scheme = scheme.lower()
+    if scheme == "udp":
+        scheme = "udpin"
+    if scheme not in ("udpin", "udpout", "tcp", "tcpin"):
+        raise ConfigError(f"--connect {url!r}: unsupported scheme {scheme!r}")
+    host, port = _split_host_port(rest, f"--connect {url}")
+    listener = scheme in ("udpin", "tcpin")
+    warning = None
+    if not host:
+        host = _LOOPBACK
+    if listener and _exposed(host):
+        warning = (
+            f"listening on {host}:{port}, reachable beyond this machine: anyone who can reach "
+            "it can feed the monitor and receive its alerts (consider --signing-key and a "
+            "firewall; the default is loopback)"
+        )
+    return LinkSpec(scheme, f"{scheme}:{host}:{port}", host, port, baud, warning)
+
+
+class Link:
+    """A pymavlink connection opened with cbefore's dialect, read without blocking."""
+
+    def __init__(self, spec: LinkSpec, source_system: int, source_component: int) -> None:
+        self.spec = spec
+        os.environ["MAVLINK20"] = "1"
+        load_dialect()  # registers pymavlink.dialects.v20.cbefore
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            from pymavlink import mavutil
+
+            self.conn: Any = mavutil.mavlink_connection(
+                spec.url,
+                baud=spec.baud,
+                dialect=DIALECT_NAME,
+                source_system=source_system,
+                source_component=source_component,
+                retries=0,
+                udp_timeout=10,
+                robust_parsing=True,
+                autoreconnect=False,
+            )
+        self.conn.mav.robust_parsing = True
+        self.mav: Any = self.conn.mav
+
+    def fileno(self) -> int:
+        """File descriptor for select()."""
+        return int(self.conn.port.fileno())
+
+    def read(self) -> bytes:
+        """Bytes available now (b"" when none); raises :class:`LinkClosed` for a closed TCP."""
+        kind = self.spec.kind
+        if kind == "tcp":
+            try:
+                data: bytes = self.conn.port.recv(65536)
+            except BlockingIOError:
+                return b""
+            except OSError as e:
+                if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
+                    return b""
+                raise LinkClosed(str(e)) from e
+            if not data:
+                raise LinkClosed("connection closed by peer")
+            return data
+        if kind == "serial":
+            port = self.conn.port
+            n = max(1, int(getattr(port, "in_waiting", 1)))
+            return bytes(port.read(n))
+        raw = self.conn.recv(65536)
+        return raw if isinstance(raw, bytes) else bytes(raw, "latin-1") if raw else b""
+
+    def parse(self, data: bytes) -> list[Any]:
+        """Decoded messages of ``data`` (corrupt frames come back as BAD_DATA)."""
+        try:
+            msgs = self.mav.parse_buffer(data)
+        except Exception:  # pymavlink raises MAVError/struct.error on some corrupt input
+            return []
+        return list(msgs) if msgs else []
+
+    def write_ok(self) -> bool:
+        """Whether a send can reach someone (a UDP listener knows its peer only after rx)."""
+        if self.spec.kind == "udpin":
+            return bool(self.conn.clients)
+        return True
+
+    def close(self) -> None:
+        """Closes the connection (errors ignored)."""
+        with contextlib.suppress(OSError):
+            self.conn.close()
