@@ -58,6 +58,8 @@ def ews_trace(log: RotorSpeedLog, profile: Profile, *, method: str = "linear") -
     Raises TelemetryTooSlowError when the log is slower than the profile's rate needs.
     """
     sm = StreamMonitor(profile, method=method)
+    if 0 < log.measured_rate_hz < sm.required_rate_hz:
+        raise TelemetryTooSlowError(log.path, log.measured_rate_hz, sm.required_rate_hz)
     armed = log.armed_at(log.t_s)
     res = sm.push_many(log.t_s, log.rpm, armed)
     if any(kind == "too_slow" for _, kind in res.events) and len(res) < 0.5 * log.n_samples:

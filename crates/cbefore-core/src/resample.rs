@@ -3,7 +3,9 @@
 //!
 //! Rules:
 //! * The grid is anchored at the first sample after (re)start: `t_k = t0 + k / rate`, computed
-//!   from `k` (no accumulated drift).
+//!   from `k` (no accumulated drift). A grid time within [`GRID_TOLERANCE_S`] after a sample's
+//!   time counts as reached by it (so input already on the grid is passed through one to one,
+//!   whatever the rounding of its timestamps).
 //! * `Linear` interpolates between the two samples around each grid point; `ZeroOrderHold`
 //!   takes the latest sample at or before it.
 //! * A sample whose time equals the previous one is a duplicate, an earlier one is out of order:
@@ -124,6 +126,9 @@ pub struct ResamplerStats {
 }
 
 const RATE_RING: usize = 8192;
+
+/// Grid times this close after a sample (1 ns) are emitted at that sample.
+pub const GRID_TOLERANCE_S: f64 = 1e-9;
 
 /// The resampler's state. Values per sample: `channels`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -279,13 +284,13 @@ impl Resampler {
         let too_slow = self.is_too_slow();
         loop {
             let tg = self.origin_t + self.next_k as f64 * dt_grid;
-            if tg > t {
+            if tg > t + GRID_TOLERANCE_S {
                 break;
             }
             if !too_slow {
                 match self.config.method {
                     ResampleMethod::Linear => {
-                        let a = (tg - t0) / (t - t0);
+                        let a = ((tg - t0) / (t - t0)).min(1.0);
                         for (s, (&v0, &v1)) in
                             self.scratch.iter_mut().zip(self.last_v.iter().zip(values))
                         {
@@ -293,7 +298,7 @@ impl Resampler {
                         }
                     }
                     ResampleMethod::ZeroOrderHold => {
-                        let src = if tg == t { values } else { &self.last_v };
+                        let src = if tg >= t { values } else { &self.last_v };
                         self.scratch.copy_from_slice(src);
                     }
                 }

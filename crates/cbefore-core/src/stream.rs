@@ -96,9 +96,9 @@ impl StreamMonitor {
         match outcome {
             PushOutcome::Gap => {
                 // The first sample after the gap was already fed; restart so windows never
-                // span the gap, then feed nothing more until the next sample.
+                // span the gap. Health stays `Gap` until a normal interval follows.
                 self.monitor.restart();
-                self.health = InputHealth::Ok;
+                self.health = InputHealth::Gap;
             }
             PushOutcome::TooSlow => {
                 if !was_slow {

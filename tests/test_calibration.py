@@ -1,0 +1,149 @@
+"""Calibration and flight labels: references equal the E_k an independent computation gives,
+LOC references come from the span before the label, errors are typed, the CLI round-trips."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cbefore
+from cbefore.calibration import calibrate, ews_trace
+from cbefore.errors import ConfigError, LogReadError, TelemetryTooSlowError
+from cbefore.labels import labels_for, sidecar_path
+from cbefore.profiles import load_profile
+from cbefore.sim import simulate
+from cbefore.sim.writers import write_flight
+from cbefore.sources import read_log
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+LAYOUT = "betaflight-quadx"
+
+
+@pytest.fixture(scope="module")
+def flights():
+    nominal = [simulate("nominal", "cinego", s) for s in (11, 12)]
+    loc = [simulate("yaw-loc", "cinego", s) for s in (11, 12)]
+    return nominal, loc
+
+
+def test_nominal_reference_is_every_active_ews_value(flights):
+    nominal, _ = flights
+    cal = calibrate([f.to_log() for f in nominal], preset="cinego", layout=LAYOUT, max_atoms=0)
+    # Independent: the building-block EWS (tested against pandas) on the samples after the
+    # activity gate's 1 s settle (500 samples at 500 Hz; windows restart at activation).
+    want = {k: [] for k in range(3)}
+    for f in nominal:
+        e = cbefore.ews(f.rpm[500:], layout=LAYOUT, detrend_window=25, ac1_window=50)
+        for k in range(3):
+            want[k].append(e[np.isfinite(e[:, k]), k])
+    for k, (_, nom) in enumerate(cal.profile.references):
+        got = np.sort(np.asarray(nom.atoms))
+        exp = np.sort(np.concatenate(want[k]))
+        assert got.shape == exp.shape
+        np.testing.assert_allclose(got, exp, atol=1e-9)
+    # Assumed LOC distribution without LOC flights (paper's U[0.9, 1]).
+    for loc_ref, _ in cal.profile.references:
+        assert loc_ref.kind == "uniform" and loc_ref.quantile(0.0) == 0.9
+    rep = cal.report()
+    assert "assumed U[0.9, 1.0]" in rep and "u_r/ma25/ac50" in rep
+    s = cal.summaries[0]
+    assert s.nominal_q25 <= s.nominal_median <= s.nominal_q75 <= s.nominal_p95
+
+
+def test_loc_reference_is_the_span_before_the_label(flights):
+    nominal, loc = flights
+    cal = calibrate(
+        [f.to_log() for f in nominal],
+        [f.to_log() for f in loc],
+        preset="cinego",
+        layout=LAYOUT,
+        signals=["u_p", "u_q"],
+        max_atoms=0,
+    )
+    assert cal.profile.signals == ["u_p/ma25/ac50", "u_q/ma25/ac50"]
+    span = 750 / 500.0
+    for k in range(2):
+        parts = []
+        for f in loc:
+            tr = ews_trace(f.to_log(), cal.profile)
+            sel = tr.active & (tr.t_s <= f.loc_time_s) & (tr.t_s > f.loc_time_s - span)
+            v = tr.ews[sel, k]
+            parts.append(v[np.isfinite(v)])
+        want = np.sort(np.concatenate(parts))
+        got = np.sort(np.asarray(cal.profile.references[k][0].atoms))
+        np.testing.assert_array_equal(got, want)
+        # critical slowing down: AC1 just before LOC is far above the nominal median
+        assert np.median(got) > 0.9 > cal.summaries[k].nominal_median
+
+
+def test_calibration_errors_are_typed(flights):
+    nominal, _ = flights
+    with pytest.raises(ConfigError):
+        calibrate([], preset="cinego", layout=LAYOUT)
+    with pytest.raises(LogReadError):  # a LOC flight without any LOC label
+        calibrate([nominal[0].to_log()], [nominal[1].to_log()], preset="cinego", layout=LAYOUT)
+    with pytest.raises(ConfigError):
+        calibrate([nominal[0].to_log()], preset="cinego", layout=LAYOUT, signals=["u_x"])
+
+
+@pytest.mark.skipif(not (SHARED / "real").is_dir(), reason="shared real logs not present")
+def test_too_slow_telemetry_is_refused():
+    log = read_log(SHARED / "real" / "px4-sitl-hexa-sample_px4_events.ulg")[0]
+    with pytest.raises(TelemetryTooSlowError):
+        calibrate([log], preset="cinego", layout="px4-hexax")
+
+
+def test_labels_from_sidecar_and_attitude(tmp_path, flights):
+    _, loc = flights
+    f = loc[0]
+    path = write_flight(f, tmp_path / "f.csv")
+    assert sidecar_path(path).exists()
+    lab = labels_for(read_log(path)[0])
+    assert lab.source == "sidecar" and lab.loc_time_s == f.loc_time_s
+    assert lab.manoeuvre_start_s == f.manoeuvre_start_s and lab.scenario == "yaw-loc"
+    sidecar_path(path).unlink()
+    lab = labels_for(read_log(path)[0])
+    # CSV keeps roll/pitch, so eq. 1 gives the same first sample beyond 90 deg
+    assert lab.source == "attitude" and lab.loc_time_s == pytest.approx(f.loc_time_s, abs=1e-6)
+    sidecar_path(path).write_text("{not json")
+    with pytest.raises(LogReadError):
+        labels_for(read_log(path)[0])
+    sidecar_path(path).write_text(json.dumps({"labels": {"loc_time_s": "soon"}}))
+    with pytest.raises(LogReadError):
+        labels_for(read_log(path)[0])
+
+
+def test_calibrate_cli_writes_a_profile_replay_accepts(tmp_path, flights):
+    nominal, loc = flights
+    nom_paths = [str(write_flight(f, tmp_path / f"n{i}.csv")) for i, f in enumerate(nominal)]
+    loc_paths = [str(write_flight(f, tmp_path / f"l{i}.csv")) for i, f in enumerate(loc)]
+    out = tmp_path / "profile.json"
+    cmd = [sys.executable, "-m", "cbefore", "calibrate", *nom_paths, "--loc", *loc_paths]
+    cmd += ["--preset", "cinego", "--layout", LAYOUT, "--signals", "u_p,u_q", "-o", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "data-driven" in r.stdout and "u_q/ma25/ac50" in r.stdout
+    p = load_profile(out)
+    assert p.signals == ["u_p/ma25/ac50", "u_q/ma25/ac50"]
+    assert "2 nominal flight(s)" in p.provenance and "2 LOC flight(s)" in p.provenance
+    r = subprocess.run(
+        [sys.executable, "-m", "cbefore", "replay", loc_paths[0], "--profile", str(out),
+         "--layout", LAYOUT, "--json"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    json.loads(r.stdout)
+    # unreadable input: exit 3 and a one-line error, no traceback
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b"\x00\xff garbage")
+    r = subprocess.run(
+        [sys.executable, "-m", "cbefore", "calibrate", str(bad), "--preset", "cinego",
+         "--layout", LAYOUT, "-o", str(tmp_path / "x.json")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 3 and "Traceback" not in r.stderr and "bad.csv" in r.stderr
