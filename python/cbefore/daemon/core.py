@@ -341,6 +341,7 @@ class StreamRequester:
         self._next: float | None = None  # None: request at the next poll
         self._pending: list[_Pending] = []
         self.results: dict[int, int] = {}  # message id -> last MAV_RESULT
+        self._unacked: set[int] = set()
         self.requests_sent = 0
 
     def restart(self) -> None:
@@ -374,12 +375,16 @@ class StreamRequester:
             return None
         p = self._pending.pop(0)
         self.results[p.message_id] = result
+        self._unacked.discard(p.message_id)
         return p.message_id
 
     def expired(self, now: float) -> list[int]:
-        """Message ids whose request got no ACK within ``ack_timeout_s`` (each reported once)."""
-        out = [p.message_id for p in self._pending if now - p.sent_at > self.ack_timeout_s]
+        """Message ids whose request got no ACK within ``ack_timeout_s`` (each id reported
+        once until an ACK arrives)."""
+        late = {p.message_id for p in self._pending if now - p.sent_at > self.ack_timeout_s}
         self._pending = [p for p in self._pending if now - p.sent_at <= self.ack_timeout_s]
+        out = sorted(late - self._unacked)
+        self._unacked |= late
         return out
 
 
