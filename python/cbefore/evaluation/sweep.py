@@ -1,0 +1,435 @@
+"""Parameter sweeps: calibrate on a calibration split, score on an evaluation split, rank.
+
+A grid point is (signals, detrend window, AC1 window, detector windows, lambda). For each
+(signals, detrend, AC1, windows) task the E_k references are built from the calibration
+flights by the same rule as :func:`cbefore.calibration.calibrate` (nominal: every finite E_k
+while the gate is open; LOC, data-driven: the E_k over the largest window's span ending at
+the LOC label; or assumed U[0.9, 1.0]), then every lambda of the grid is scored on the
+evaluation flights with the full cascade (Table 4 metrics).
+
+Ranking objective (:class:`Objective`): grid points whose SysID FP rate and early FP rate
+are within the limits come first; then higher TP rate, then longer median lead time, then
+smaller |mean forecast error|. Infeasible points follow, ordered by their excess over the
+limits, then the same keys.
+
+Tasks run on local worker processes, or on Dask distributed (``scheduler="local-dask"``
+starts a loopback-only ``LocalCluster``; ``tcp://host:port`` connects to a running one, whose
+workers must see the flight files at the same paths).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import multiprocessing
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from cbefore._core import Profile, Reference
+from cbefore.calibration import ews_trace
+from cbefore.errors import CbeforeError, ConfigError
+from cbefore.evaluation.baselines import cascade_warnings
+from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, load_flight_file
+from cbefore.evaluation.metrics import FlightOutcome, classify, summarise
+from cbefore.evaluation.runner import run_profile
+
+__all__ = [
+    "Grid",
+    "Objective",
+    "SweepRow",
+    "SweepTask",
+    "build_profile",
+    "rank",
+    "run_task",
+    "split_specs",
+    "sweep",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Values to sweep; None means the preset's value."""
+
+    signals: tuple[tuple[str, ...], ...] = (("u_p", "u_q", "u_r"),)
+    detrend: tuple[int | None, ...] = (None,)
+    ac1: tuple[int | None, ...] = (None,)
+    windows: tuple[tuple[int, ...] | None, ...] = (None,)
+    thresholds: tuple[float | None, ...] = (None,)
+
+    @property
+    def size(self) -> int:
+        """Number of grid points."""
+        return (
+            len(self.signals)
+            * len(self.detrend)
+            * len(self.ac1)
+            * len(self.windows)
+            * len(self.thresholds)
+        )
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One E_k configuration with every lambda to score (picklable, sent to workers)."""
+
+    preset: str
+    layout: str
+    rate_hz: float | None
+    signals: tuple[str, ...]
+    detrend: int | None
+    ac1: int | None
+    windows: tuple[int, ...] | None
+    thresholds: tuple[float | None, ...]
+    calibration: tuple[FlightSpec, ...]
+    evaluation: tuple[FlightSpec, ...]
+    loc_reference: str = "data"  # data | assumed
+    max_atoms: int = 1000
+
+
+@dataclass
+class SweepRow:
+    """Score of one grid point."""
+
+    signals: str
+    detrend: int
+    ac1: int
+    windows: str
+    threshold: float
+    n_loc: int = 0
+    tp: int = 0
+    fn: int = 0
+    early_fp: int = 0
+    n_nominal: int = 0
+    tn: int = 0
+    sysid_fp: int = 0
+    instant: int = 0
+    tp_rate: float = 0.0
+    sysid_fp_rate: float = 0.0
+    early_fp_rate: float = 0.0
+    lead_median_s: float | None = None
+    error_mean_s: float | None = None
+    error_std_s: float | None = None
+    feasible: bool = False
+    rank: int = 0
+    note: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON / CSV row."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Objective:
+    """Limits of the ranking objective (rates over the evaluation split)."""
+
+    max_sysid_fp_rate: float = 0.25
+    max_early_fp_rate: float = 0.05
+
+    def describe(self) -> str:
+        """One line."""
+        return (
+            f"maximise TP rate subject to SysID FP rate <= {self.max_sysid_fp_rate:g} and "
+            f"early FP rate <= {self.max_early_fp_rate:g}; ties: longer median lead time, "
+            "then smaller |mean forecast error|"
+        )
+
+
+def split_specs(
+    specs: Sequence[FlightSpec], fraction: float
+) -> tuple[list[FlightSpec], list[FlightSpec]]:
+    """Deterministic split per scenario: the first ``ceil(fraction * n)`` flights of each
+    scenario (ordered by seed, then file name) calibrate, the rest evaluate."""
+    if not 0.0 < fraction < 1.0:
+        raise ConfigError(f"calibration fraction {fraction}; allowed: (0, 1)")
+    groups: dict[str, list[FlightSpec]] = {}
+    for s in specs:
+        key = s.scenario or _scenario_from_name(s.name)
+        groups.setdefault(key, []).append(s)
+    cal: list[FlightSpec] = []
+    ev: list[FlightSpec] = []
+    for key in sorted(groups):
+        g = sorted(groups[key], key=lambda s: (s.seed if s.seed is not None else -1, s.name))
+        n_cal = min(len(g) - 1, max(1, math.ceil(fraction * len(g)))) if len(g) > 1 else 1
+        cal.extend(g[:n_cal])
+        ev.extend(g[n_cal:])
+    return cal, ev
+
+
+def _scenario_from_name(name: str) -> str:
+    for key in ("flyaway", "nominal", "loc"):
+        if f"_{key}_" in name or name.startswith(f"{key}_"):
+            return key
+    return "?"
+
+
+def _shaped(task: SweepTask, nominal: Any, loc: Any, threshold: float | None, name: str) -> Profile:
+    return Profile.from_preset(
+        task.preset,
+        layout=task.layout,
+        nominal=nominal,
+        loc=loc,
+        rate_hz=task.rate_hz,
+        signals=list(task.signals),
+        detrend_window=task.detrend,
+        ac1_window=task.ac1,
+        detector_windows=list(task.windows) if task.windows else None,
+        threshold=threshold,
+        max_atoms=task.max_atoms,
+        name=name,
+        provenance=(
+            "sweep: calibrated on "
+            + ", ".join(s.name for s in task.calibration)
+            + ("" if task.loc_reference == "data" else "; LOC reference assumed U[0.9, 1.0]")
+        ),
+    )
+
+
+def _load(specs: Sequence[FlightSpec]) -> list[LoadedFlight]:
+    out: list[LoadedFlight] = []
+    for s in specs:
+        out.extend(load_flight_file(s))
+    return out
+
+
+def build_profile(
+    task: SweepTask,
+    threshold: float | None = None,
+    calibration: Sequence[LoadedFlight] | None = None,
+) -> Profile:
+    """The profile of one grid point, references from the task's calibration flights."""
+    flights = list(calibration) if calibration is not None else _load(task.calibration)
+    shaped = _shaped(task, Reference.uniform(-1.0, 1.0), None, threshold, "shape")
+    k = len(shaped.ews_specs)
+    rate = shaped.sample_rate_hz
+    span = shaped.detector_windows[-1] / rate
+    nom: list[list[FloatArray]] = [[] for _ in range(k)]
+    loc: list[list[FloatArray]] = [[] for _ in range(k)]
+    for fl in flights:
+        if fl.category == "flyaway":
+            continue
+        tr = ews_trace(fl.log, shaped)
+        if fl.category == "nominal":
+            sel = tr.active
+        elif task.loc_reference == "data":
+            assert fl.labels.loc_time_s is not None
+            lt = fl.labels.loc_time_s
+            sel = tr.active & (tr.t_s <= lt) & (tr.t_s > lt - span)
+        else:
+            continue
+        for j in range(k):
+            v = tr.ews[sel, j]
+            (nom if fl.category == "nominal" else loc)[j].append(v[np.isfinite(v)])
+    labels = [s for s, _, _ in shaped.ews_specs]
+    nom_cat = [np.concatenate(v) if v else np.empty(0) for v in nom]
+    if min(v.size for v in nom_cat) < 10:
+        raise ConfigError("the calibration split gives fewer than 10 nominal E_k values")
+    loc_cat = [np.concatenate(v) if v else np.empty(0) for v in loc]
+    use_loc = task.loc_reference == "data" and min(v.size for v in loc_cat) > 0
+    return _shaped(
+        task,
+        dict(zip(labels, nom_cat, strict=True)),
+        dict(zip(labels, loc_cat, strict=True)) if use_loc else None,
+        threshold,
+        f"sweep {task.preset} {'/'.join(task.signals)}",
+    )
+
+
+def _row(task: SweepTask, prof: Profile, outcomes: list[FlightOutcome]) -> SweepRow:
+    s = summarise(outcomes, "sweep")
+    _, dw, aw = prof.ews_specs[0]
+    return SweepRow(
+        signals=",".join(task.signals),
+        detrend=dw,
+        ac1=aw,
+        windows=":".join(str(w) for w in prof.detector_windows),
+        threshold=prof.threshold,
+        n_loc=s.n_loc,
+        tp=s.tp,
+        fn=s.fn,
+        early_fp=s.early_fp,
+        n_nominal=s.n_nominal,
+        tn=s.tn,
+        sysid_fp=s.sysid_fp,
+        instant=s.instant,
+        tp_rate=s.tp / s.n_loc if s.n_loc else 0.0,
+        sysid_fp_rate=s.sysid_fp / s.n_nominal if s.n_nominal else 0.0,
+        early_fp_rate=s.early_fp / s.n_loc if s.n_loc else 0.0,
+        lead_median_s=s.lead_median_s,
+        error_mean_s=s.error_mean_s,
+        error_std_s=s.error_std_s,
+        note=f"{s.skipped} flight(s) skipped" if s.skipped else "",
+    )
+
+
+def run_task(task: SweepTask) -> list[SweepRow]:
+    """Calibrates and scores one task (every lambda); runs in a worker."""
+    cal = _load(task.calibration)
+    ev = [f for f in _load(task.evaluation)]
+    rows: list[SweepRow] = []
+    for thr in task.thresholds:
+        prof = build_profile(task, thr, cal)
+        outcomes: list[FlightOutcome] = []
+        for fl in ev:
+            try:
+                res = run_profile(fl.log, prof)
+            except CbeforeError as e:
+                outcomes.append(
+                    FlightOutcome(fl.name, "sweep", fl.category, "skipped", note=str(e))
+                )
+                continue
+            outcomes.append(
+                classify(
+                    flight=fl.name,
+                    method="sweep",
+                    category=fl.category,
+                    warnings=cascade_warnings(res),
+                    loc_time_s=fl.labels.loc_time_s,
+                    manoeuvre_start_s=fl.labels.manoeuvre_start_s,
+                    flyaway_time_s=fl.labels.flyaway_time_s,
+                )
+            )
+        rows.append(_row(task, prof, outcomes))
+    return rows
+
+
+def make_tasks(
+    grid: Grid,
+    *,
+    preset: str,
+    layout: str,
+    calibration: Sequence[FlightSpec],
+    evaluation: Sequence[FlightSpec],
+    rate_hz: float | None = None,
+    loc_reference: str = "data",
+    max_atoms: int = 1000,
+) -> list[SweepTask]:
+    """One task per (signals, detrend, AC1, windows); validates every grid point up front."""
+    if loc_reference not in ("data", "assumed"):
+        raise ConfigError(f"loc_reference {loc_reference!r}; allowed: data, assumed")
+    tasks = []
+    for sig, dw, aw, win in itertools.product(grid.signals, grid.detrend, grid.ac1, grid.windows):
+        t = SweepTask(
+            preset=preset,
+            layout=layout,
+            rate_hz=rate_hz,
+            signals=tuple(sig),
+            detrend=dw,
+            ac1=aw,
+            windows=tuple(win) if win else None,
+            thresholds=tuple(grid.thresholds),
+            calibration=tuple(calibration),
+            evaluation=tuple(evaluation),
+            loc_reference=loc_reference,
+            max_atoms=max_atoms,
+        )
+        for thr in grid.thresholds:
+            _shaped(t, Reference.uniform(-1.0, 1.0), None, thr, "check")  # raises ConfigError
+        tasks.append(t)
+    return tasks
+
+
+def _key(r: SweepRow, obj: Objective) -> tuple[float, ...]:
+    excess = max(0.0, r.sysid_fp_rate - obj.max_sysid_fp_rate) + max(
+        0.0, r.early_fp_rate - obj.max_early_fp_rate
+    )
+    lead = r.lead_median_s if r.lead_median_s is not None else -math.inf
+    err = abs(r.error_mean_s) if r.error_mean_s is not None else math.inf
+    return (0.0 if r.feasible else 1.0, excess, -r.tp_rate, -lead, err)
+
+
+def rank(rows: Sequence[SweepRow], objective: Objective) -> list[SweepRow]:
+    """Rows ordered by the objective, with ``feasible`` and ``rank`` (1 = best) set."""
+    for r in rows:
+        r.feasible = (
+            r.sysid_fp_rate <= objective.max_sysid_fp_rate + 1e-12
+            and r.early_fp_rate <= objective.max_early_fp_rate + 1e-12
+        )
+    out = sorted(rows, key=lambda r: _key(r, objective))
+    for i, r in enumerate(out):
+        r.rank = i + 1
+    return out
+
+
+@dataclass
+class _Dask:
+    client: Any
+    cluster: Any = None
+    closers: list[Any] = field(default_factory=list)
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _dask(scheduler: str, jobs: int) -> _Dask:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as e:  # pragma: no cover - dependency declared in pyproject
+        raise ConfigError(
+            f"--scheduler {scheduler} needs Dask distributed: pip install 'dask[distributed]'"
+        ) from e
+    if scheduler == "local-dask":
+        cluster = LocalCluster(
+            n_workers=max(1, jobs),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+        return _Dask(client=Client(cluster), cluster=cluster)
+    if scheduler.startswith(("tcp://", "tls://")):
+        try:
+            return _Dask(client=Client(scheduler, timeout="10s"))
+        except OSError as e:
+            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {e}") from e
+    raise ConfigError(f"scheduler {scheduler!r}; allowed: processes, local-dask, tcp://host:port")
+
+
+def sweep(
+    tasks: Sequence[SweepTask],
+    *,
+    objective: Objective | None = None,
+    scheduler: str = "processes",
+    jobs: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> list[SweepRow]:
+    """Runs every task and returns the ranked rows."""
+    rows: list[SweepRow] = []
+    if scheduler == "processes":
+        if jobs <= 1 or len(tasks) <= 1:
+            for t in tasks:
+                rows.extend(run_task(t))
+                if progress:
+                    progress(1)
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                for r in pool.map(run_task, tasks):
+                    rows.extend(r)
+                    if progress:
+                        progress(1)
+    else:
+        from distributed import as_completed
+
+        dk = _dask(scheduler, jobs)
+        try:
+            futures = dk.client.map(run_task, list(tasks), pure=False)
+            done: dict[int, list[SweepRow]] = {}
+            index = {f.key: i for i, f in enumerate(futures)}
+            for fut in as_completed(futures):
+                done[index[fut.key]] = fut.result()
+                if progress:
+                    progress(1)
+            for i in range(len(futures)):
+                rows.extend(done[i])
+        finally:
+            dk.close()
+    return rank(rows, objective or Objective())
