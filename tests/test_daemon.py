@@ -1,0 +1,728 @@
+"""Tests of ``cbefore monitor``: the core logic with time passed in, then the real daemon.
+
+The end-to-end tests run ``python -m cbefore monitor`` as a subprocess against
+``tests/fake_autopilot.py`` (pymavlink, UDP/TCP on loopback, simulated flights, mostly
+accelerated: sender timestamps advance at flight time while packets go out faster) and check
+what comes back over the same link (STATUSTEXT, NAMED_VALUE_FLOAT, HEARTBEAT) and the event log.
+The profile is calibrated on simulated nominal flights with the u_p/u_q stack (u_r's AC1 does
+not rise on the simulator).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import cbefore
+from cbefore.daemon import (
+    DaemonConfig,
+    DaemonCore,
+    Event,
+    Heartbeat,
+    NamedValue,
+    SenderTimer,
+    SetMessageInterval,
+    StatusText,
+    StatusTextLimiter,
+    StreamRequester,
+    Vehicle,
+    classify_heartbeat,
+    parse_connect,
+    state_message,
+)
+from cbefore.errors import ConfigError
+from cbefore.profiles import save_profile
+from cbefore.sim import simulate
+from cbefore.sources.mavlink import load_dialect
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port  # noqa: E402
+
+LAYOUT = "betaflight-quadx"
+LATE_MANOEUVRE = {"manoeuvre_start_s": 8.0}
+
+
+# ---------------------------------------------------------------------------- fixtures
+def _calibrated(rate_hz: float = 500.0) -> cbefore.Profile:
+    flights = [simulate("nominal", "cinego", s, rate_hz=rate_hz) for s in range(100, 104)]
+    probe = cbefore.Profile.from_preset(
+        "cinego",
+        layout=LAYOUT,
+        nominal={"u_p": [0.0, 0.5], "u_q": [0.0, 0.5]},
+        signals=["u_p", "u_q"],
+        rate_hz=rate_hz,
+    )
+    _, ma, ac = probe.ews_specs[0]
+    e = np.concatenate(
+        [
+            np.asarray(cbefore.ews(f.rpm, layout=LAYOUT, detrend_window=ma, ac1_window=ac))[
+                (f.t_s > 1.5) & (f.rpm.mean(axis=1) > 3000)
+            ]
+            for f in flights
+        ]
+    )
+    nominal = {sig: e[:, k][np.isfinite(e[:, k])] for k, sig in enumerate(("u_p", "u_q"))}
+    return cbefore.Profile.from_preset(
+        "cinego",
+        layout=LAYOUT,
+        nominal=nominal,
+        signals=["u_p", "u_q"],
+        settle_time_s=1.0,
+        rate_hz=rate_hz,
+    )
+
+
+@pytest.fixture(scope="module")
+def profile() -> cbefore.Profile:
+    return _calibrated()
+
+
+@pytest.fixture(scope="module")
+def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("daemon") / "cinego_upq.json"
+    save_profile(profile, p)
+    return p
+
+
+@pytest.fixture(scope="module")
+def loc_flight() -> Any:
+    return simulate("yaw-loc", "cinego", 0)
+
+
+def _first_state_time(flight: Any, prof: cbefore.Profile, states: tuple[str, ...]) -> float | None:
+    r = cbefore.Monitor(prof).run(flight.rpm)
+    names = np.asarray(cbefore.STATE_NAMES)[r.state]
+    idx = np.flatnonzero(np.isin(names, states))
+    return float(flight.t_s[idx[0]]) if idx.size else None
+
+
+def test_chosen_flight_warns_before_loc_offline(profile: cbefore.Profile, loc_flight: Any) -> None:
+    tw = _first_state_time(loc_flight, profile, ("forecast",))
+    assert tw is not None and loc_flight.loc_time_s is not None
+    assert tw < loc_flight.loc_time_s - 0.3
+    late = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+    tl = _first_state_time(late, profile, ("forecast",))
+    assert tl is not None and late.loc_time_s is not None and 8.0 < tl < late.loc_time_s
+    for seed in (0, 1):
+        nominal = simulate("nominal", "cinego", seed)
+        assert _first_state_time(nominal, profile, ("loc",)) is None
+
+
+# --------------------------------------------------------------------------- core logic
+def test_classify_heartbeat() -> None:
+    assert classify_heartbeat(1, 2, 12) == "vehicle"  # PX4 quad
+    assert classify_heartbeat(1, 13, 3) == "vehicle"  # ArduPilot hexa
+    assert classify_heartbeat(190, 2, 12) == "ignore"  # not the autopilot component
+    assert classify_heartbeat(1, 6, 8) == "ignore"  # GCS
+    assert classify_heartbeat(191, 18, 8) == "ignore"  # onboard computer
+    assert classify_heartbeat(1, 1, 3) == "not_multirotor"  # plane
+    v = Vehicle(1, 1, 2, 3)
+    assert v.kind == "ardupilot" and v.esc_message_ids(4) == (11030,)
+    assert Vehicle(1, 1, 14, 3).esc_message_ids(8) == (11030, 11031)
+    assert Vehicle(1, 1, 2, 12).esc_message_ids(4) == (291,)
+
+
+def test_statustext_limiter_dedupe_burst_latest_wins() -> None:
+    lim = StatusTextLimiter(burst=2, refill_s=1.0, dedupe_s=2.0)
+    w = StatusText(4, "cbefore: LOC in 0.40s")
+    assert lim.submit(0.0, "forecast", w) == w
+    assert lim.submit(0.1, "forecast", StatusText(4, "cbefore: LOC in 0.30s")) is None  # dedupe
+    assert lim.submit(0.2, "nominal", StatusText(6, "cbefore: nominal")) is not None
+    # bucket empty: queued, the latest wins
+    assert lim.submit(0.3, "degraded:gap", StatusText(5, "gap")) is None
+    assert lim.submit(0.4, "warming_up", StatusText(6, "warm")) is None
+    assert lim.poll(0.5) is None
+    released = lim.poll(1.5)
+    assert released is not None and released.text == "warm"
+    # CRITICAL passes without a token
+    assert lim.submit(1.6, "loc", StatusText(2, "cbefore: LOC now")) is not None
+    assert lim.submit(1.7, "loc", StatusText(2, "cbefore: LOC now")) is None
+    assert len(StatusText(4, "x" * 80).text) == 50
+
+
+def test_state_messages_fit_statustext() -> None:
+    for state in (*cbefore.STATE_NAMES, "waiting"):
+        for reason in (None, "gap", "too_slow", "no_telemetry", "link_lost"):
+            sev, text, key = state_message(state, reason, 12345.678, 199.7, 450.0)
+            assert len(text) <= 50 and text.startswith("cbefore:") and 0 <= sev <= 7 and key
+    assert state_message("forecast", dt_loc_s=0.4213) == (4, "cbefore: LOC in 0.42s", "forecast")
+    assert state_message("loc")[0] == 2
+    assert state_message("degraded", "too_slow", None, 200.0, 450.0)[1] == (
+        "cbefore: ESC 200Hz < 450Hz needed"
+    )
+
+
+def test_stream_requester_backoff_and_acks() -> None:
+    v = Vehicle(1, 1, 2, 12)
+    rq = StreamRequester(v, {291: 500.0, 30: 50.0}, rerequest_s=2.0, max_rerequest_s=8.0)
+    first = rq.poll(0.0, esc_fresh=False)
+    assert [(r.message_id, r.interval_us) for r in first] == [(291, 2000), (30, 20000)]
+    assert rq.poll(1.0, False) == []
+    assert len(rq.poll(2.0, False)) == 2  # re-request after 2 s
+    assert rq.poll(5.0, False) == [] and len(rq.poll(6.0, False)) == 2  # then after 4 s
+    assert rq.on_ack(0) == 291 and rq.on_ack(3) == 30 and rq.results == {291: 0, 30: 3}
+    assert rq.expired(10.0) == [30, 291]  # the later requests were never acknowledged
+    assert rq.expired(20.0) == []  # reported once
+    assert rq.poll(20.0, True) == [] and rq.poll(21.0, True) == []  # stream flows
+    assert rq.poll(22.5, False) == [] and len(rq.poll(23.1, False)) == 2  # stopped: 2 s
+    rq.restart()
+    assert len(rq.poll(23.2, False)) == 2
+
+
+def test_sender_timer() -> None:
+    t = SenderTimer()
+    assert t.now(5.0) is None
+    t.sample(100.0, 5.0)
+    assert t.now(5.0) == 100.0 and t.now(5.25) == pytest.approx(100.25) and t.now(4.0) == 100.0
+
+
+def test_parse_connect_loopback_default() -> None:
+    assert parse_connect("udpin:14550").url == "udpin:127.0.0.1:14550"
+    assert parse_connect("udp::14550").url == "udpin:127.0.0.1:14550"
+    assert parse_connect("udpin:127.0.0.1:14550").warning is None
+    exposed = parse_connect("udpin:0.0.0.0:14550")
+    assert exposed.url == "udpin:0.0.0.0:14550" and exposed.warning
+    assert parse_connect("tcp:192.168.1.2:5760").kind == "tcp"
+    assert parse_connect("udpout:10.0.0.1:14550").warning is None  # sends, does not listen
+    s = parse_connect("/dev/ttyACM0,57600")
+    assert (s.kind, s.url, s.baud) == ("serial", "/dev/ttyACM0", 57600)
+    for bad in ("", "foo", "udpin:127.0.0.1:x", "http:1:2", "udpin:70000"):
+        with pytest.raises(ConfigError):
+            parse_connect(bad)
+
+
+class _Msgs:
+    """Real pymavlink messages (encoded and decoded with the dialect) for the core tests."""
+
+    def __init__(self, sysid: int = 1) -> None:
+        self.mod = load_dialect()
+        self.tx = self.mod.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self.rx = self.mod.MAVLink(None)
+
+    def _rt(self, msg: Any) -> Any:
+        return self.rx.decode(bytearray(msg.pack(self.tx)))
+
+    def heartbeat(self, autopilot: int = 12, armed: bool = True) -> Any:
+        return self._rt(self.tx.heartbeat_encode(2, autopilot, 129 if armed else 1, 0, 4))
+
+    def esc(self, t_s: float, rpm: Any) -> Any:
+        r = [int(x) for x in rpm]
+        return self._rt(self.tx.esc_status_encode(0, int(t_s * 1e6), r, [0.0] * 4, [0.0] * 4))
+
+    def ack(self, result: int = 0) -> Any:
+        return self._rt(self.tx.command_ack_encode(511, result))
+
+
+def _drive(
+    core: DaemonCore,
+    msgs: _Msgs,
+    flight: Any,
+    t0: float,
+    skip: Callable[[float], bool] = lambda t: False,
+    tick_s: float = 0.01,
+) -> list[tuple[float, Any]]:
+    """Feeds a flight at real time on a simulated local clock; timer every ``tick_s``."""
+    out: list[tuple[float, Any]] = []
+    next_tick = t0
+    for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
+        now = t0 + float(t) + 0.0003
+        while next_tick <= now:
+            out += [(next_tick, a) for a in core.on_timer(next_tick)]
+            next_tick += tick_s
+        if not skip(float(t)):
+            out += [(now, a) for a in core.on_message(msgs.esc(100.0 + float(t), rpm), now)]
+    return out
+
+
+def _states(actions: list[tuple[float, Any]]) -> list[tuple[float, str, str | None]]:
+    return [
+        (now, a.record["state"], a.record["reason"])
+        for now, a in actions
+        if isinstance(a, Event) and a.record["event"] == "state"
+    ]
+
+
+def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profile) -> None:
+    flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+    msgs = _Msgs()
+    core = DaemonCore(profile, DaemonConfig(), now=0.0)
+    acts = [(0.0, a) for a in core.on_message(msgs.heartbeat(), 0.0)]
+    reqs = [a for _, a in acts if isinstance(a, SetMessageInterval)]
+    assert {r.message_id for r in reqs} == {291, 30} and reqs[0].interval_us == 2000
+    core.on_message(msgs.ack(), 0.01)
+    core.on_message(msgs.ack(), 0.01)
+    t0 = 1.0
+    acts += _drive(core, msgs, flight, t0, skip=lambda t: 3.0 <= t < 3.6)
+    states = _states(acts)
+    degraded = [s for s in states if s[1] == "degraded" and s[2] == "gap"]
+    assert degraded, states
+    last_before_gap = t0 + float(flight.t_s[flight.t_s < 3.0][-1])
+    assert degraded[0][0] - last_before_gap <= 0.1
+    after = [s for s in states if s[0] > degraded[0][0]]
+    assert [s[1] for s in after[:3]] == ["inactive", "warming_up", "nominal"]
+    # no alert caused by the gap: nothing between the gap and the manoeuvre
+    assert not [s for s in after if s[1] in ("forecast", "loc") and s[0] < t0 + 8.0]
+    warn = [s for s in after if s[1] == "forecast"]
+    assert warn and warn[0][0] < t0 + flight.loc_time_s
+    texts = [(a.severity, a.text) for _, a in acts if isinstance(a, StatusText)]
+    assert (5, "cbefore: degraded: telemetry gap") in texts
+    assert any(sev == 4 and t.startswith("cbefore: LOC in ") for sev, t in texts)
+    hbs = [a for _, a in acts if isinstance(a, Heartbeat)]
+    assert {h.system_status for h in hbs} >= {3, 4}
+    nvs = {a.name for _, a in acts if isinstance(a, NamedValue)}
+    assert nvs == {"cbf_dtloc", "cbf_p", "cbf_state"}
+
+
+def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:
+    slow = simulate("nominal", "cinego", 3, rate_hz=200.0)
+    msgs = _Msgs()
+    intruder = _Msgs(sysid=7)
+    core2 = DaemonCore(profile, DaemonConfig(target_system=1), now=0.0)
+    assert core2.on_message(intruder.heartbeat(), 0.0) == [] and core2.vehicle is None
+    core2.on_message(msgs.heartbeat(), 0.0)
+    assert core2.vehicle is not None and core2.vehicle.sysid == 1
+    core2.on_message(intruder.esc(1.0, [1, 2, 3, 4]), 0.1)
+    assert core2.counters["ignored_system"] >= 1 and core2.counters["vectors"] == 0
+    acts = _drive(core2, msgs, slow, 1.0)
+    states = _states(acts)
+    assert ("degraded", "too_slow") in [(s, r) for _, s, r in states]
+    texts = [a.text for _, a in acts if isinstance(a, StatusText)]
+    assert "cbefore: ESC 200Hz < 450Hz needed" in texts
+    assert not [s for s in states if s[1] in ("forecast", "loc")]
+
+
+# ---------------------------------------------------------------------- the real daemon
+class Daemon:
+    """``python -m cbefore monitor`` as a subprocess."""
+
+    def __init__(self, tmp: Path, connect: str, *args: str) -> None:
+        self.events_path = tmp / f"events_{time.monotonic_ns()}.jsonl"
+        self.err_path = tmp / f"stderr_{time.monotonic_ns()}.txt"
+        self._err = self.err_path.open("wb")
+        env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
+        cmd = [sys.executable, "-m", "cbefore", "monitor", "--connect", connect]
+        cmd += ["--events", str(self.events_path), *args]
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.DEVNULL, stderr=self._err, stdin=subprocess.DEVNULL, env=env
+        )
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            code = self.proc.wait(timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            self._err.close()
+        return code
+
+    def stderr(self) -> str:
+        return self.err_path.read_text(errors="replace")
+
+    def events(self) -> list[dict[str, Any]]:
+        if not self.events_path.exists():
+            return []
+        lines = self.events_path.read_text().splitlines()
+        return [json.loads(line) for line in lines if line.endswith("}")]
+
+    def states(self) -> list[dict[str, Any]]:
+        return [e for e in self.events() if e["event"] == "state"]
+
+
+@pytest.fixture
+def daemons(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
+    started: list[Daemon] = []
+
+    def start(connect: str, *args: str) -> Daemon:
+        d = Daemon(tmp_path, connect, *args)
+        started.append(d)
+        return d
+
+    yield start
+    for d in started:
+        if d.proc.poll() is None:
+            d.stop(signal.SIGKILL)
+
+
+def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _check_outputs(fake: FakeAutopilot) -> None:
+    hbs = [r.msg for r in fake.messages("HEARTBEAT")]
+    assert hbs, "no HEARTBEAT from the daemon"
+    hb = hbs[-1]
+    assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.type, hb.autopilot) == (1, 191, 18, 8)
+    names = {str(r.msg.name) for r in fake.messages("NAMED_VALUE_FLOAT")}
+    assert {"cbf_dtloc", "cbf_p", "cbf_state"} <= names
+
+
+def test_px4_accelerated_warns_before_loc_and_sigint(
+    daemons: Callable[..., Daemon], profile_file: Path, loc_flight: Any
+) -> None:
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    fake = FakeAutopilot([loc_flight], target=("127.0.0.1", port), speed=4.0).start()
+    try:
+        wait_for(fake.finished_stream.is_set, 30, "the stream to finish")
+        wait_for(lambda: any(s[1] <= 2 for s in fake.statustexts()), 3, "LOC STATUSTEXT")
+        time.sleep(0.3)
+    finally:
+        fake.stop()
+    assert d.stop(signal.SIGINT) == 0
+    reqs = {(mid, iv) for _, mid, iv in fake.requests}
+    assert (291, 2000) in reqs and (30, 20000) in reqs
+    texts = fake.statustexts()
+    warn = [(ft, text) for ft, sev, text in texts if sev == 4 and "LOC in" in text]
+    assert warn, texts
+    assert warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, (warn, texts)
+    _check_outputs(fake)
+    ev = d.events()
+    assert ev[0]["event"] == "start" and ev[-1]["event"] == "summary" and ev[-1]["signal"] == 2
+    fc = [e for e in d.states() if e["state"] == "forecast"][0]
+    assert len(fc["window_probability"]) == 3 and len(fc["posterior"]) == 2
+    assert fc["dt_loc"] > 0 and fc["alert"].startswith("cbefore: LOC in")
+    assert ev[-1]["stream"]["accepted"] == len(loc_flight.t_s)
+    assert "autopilot found: system 1 component 1, px4" in d.stderr()
+
+
+def test_realtime_px4_stream(
+    daemons: Callable[..., Daemon], profile_file: Path, loc_flight: Any
+) -> None:
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    fake = FakeAutopilot([loc_flight], target=("127.0.0.1", port), speed=1.0)
+    fake.record_sends = True
+    fake.start()
+    try:
+        wait_for(fake.finished_stream.is_set, 20, "the stream to finish")
+        time.sleep(0.2)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4]
+    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s
+    summary = d.events()[-1]
+    assert summary["measured_rate_hz"] == pytest.approx(500.0, rel=0.02)
+    assert summary["processing_latency_us"]["p50"] < 2000
+    # receipt-to-alert: the alert left the daemon soon after the packet that caused it arrived
+    fc = [e for e in d.states() if e["state"] == "forecast"][0]
+    assert fc["sent_mono"] - fc["recv_mono"] < 0.01
+
+
+def test_gap_loss_dup_reorder_corrupt_and_intruder(
+    daemons: Callable[..., Daemon], profile_file: Path
+) -> None:
+    flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+    daemon_port = free_udp_port()
+    proxy = ImpairingProxy(("127.0.0.1", daemon_port), seed=3)
+    d = daemons(
+        f"udpin:127.0.0.1:{daemon_port}", "--profile", str(profile_file), "--target-system", "1"
+    )
+    speed = 2.0
+    fake = FakeAutopilot([flight], target=proxy.address, speed=speed)
+    proxy.flight_time = fake.flight_time
+    proxy.gap = (3.0, 3.6)  # flight seconds: 300 ms of local silence at 2x
+    proxy.start()
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other = FakeAutopilot(
+        [simulate("nominal", "cinego", 5)], target=("127.0.0.1", daemon_port), sysid=7
+    )
+    fake.start()
+    other.start()
+    rng = random.Random(1)
+    try:
+        deadline = time.monotonic() + 30
+        while not fake.finished_stream.is_set() and time.monotonic() < deadline:
+            intruder.sendto(rng.randbytes(rng.randint(1, 300)), ("127.0.0.1", daemon_port))
+            time.sleep(0.05)
+        time.sleep(0.3)
+    finally:
+        fake.stop()
+        other.stop()
+        proxy.stop()
+        intruder.close()
+    assert d.stop() == 0
+    assert proxy.counts["dropped"] > 0 and proxy.counts["duplicated"] > 0
+    assert proxy.counts["reordered"] > 0 and proxy.counts["corrupted"] > 0
+    states = d.states()
+    gap_start = proxy.gap_started_mono
+    assert gap_start is not None
+    deg = [e for e in states if e["state"] == "degraded" and e["mono"] > gap_start - 0.01]
+    assert deg and deg[0]["reason"] == "gap" and deg[0]["mono"] - gap_start < 0.1, deg[:1]
+    after = [e for e in states if e["mono"] > deg[0]["mono"]]
+    assert [e["state"] for e in after[:3]] == ["inactive", "warming_up", "nominal"]
+    # the gap itself raises no alert; the manoeuvre (flight time 8 s) does, before LOC
+    stream_start = fake.stream_start_mono
+    assert stream_start is not None
+    manoeuvre_mono = stream_start + 8.0 / speed
+    alerts = [e for e in states if e["state"] in ("forecast", "loc")]
+    assert alerts and all(e["mono"] > manoeuvre_mono for e in alerts), alerts
+    warn = [ft for ft, sev, text in fake.statustexts() if sev == 4 and "LOC in" in text]
+    assert warn and warn[0] is not None and warn[0] < flight.loc_time_s
+    summary = d.events()[-1]
+    assert summary["stream"]["duplicates"] > 0 and summary["stream"]["out_of_order"] > 0
+    assert summary["counters"]["bad_data"] > 0 and summary["counters"]["ignored_system"] > 0
+    # no request was sent to the intruder (sysid 7)
+    assert not other.requests
+
+
+def test_udp_link_loss_and_autopilot_restart(
+    daemons: Callable[..., Daemon], profile_file: Path
+) -> None:
+    port = free_udp_port()
+    d = daemons(
+        f"udpin:127.0.0.1:{port}", "--profile", str(profile_file), "--link-timeout", "1"
+    )
+    flights = [simulate("nominal", "cinego", 1)]
+    first = FakeAutopilot(flights, target=("127.0.0.1", port), speed=4.0).start()
+    wait_for(lambda: any(e["state"] == "warming_up" for e in d.states()), 15, "warming up")
+    first.silence(1.8)  # the link goes quiet (no heartbeat either), then comes back
+    time.sleep(2.0)
+    wait_for(lambda: "restored" in d.stderr(), 5, "link restored")
+    first.stop()
+    # the autopilot reboots: new socket, clock from zero, streams only when asked again
+    second = FakeAutopilot(flights, target=("127.0.0.1", port), speed=4.0, boot_offset_s=1.0)
+    second.start()
+    try:
+        wait_for(second.finished_stream.is_set, 20, "the second stream")
+        time.sleep(0.2)
+    finally:
+        second.stop()
+    assert d.stop() == 0
+    err = d.stderr()
+    assert "link lost" in err and "restored" in err
+    assert second.requests, "the daemon did not request the stream again"
+    reasons = [e["reason"] for e in d.states() if e["state"] == "degraded"]
+    assert "link_lost" in reasons
+    late = [e for e in d.states() if e["mono"] > (second.stream_start_mono or 0.0)]
+    assert "nominal" in [e["state"] for e in late]
+    assert d.events()[-1]["assembler"]["clock_resets"] >= 1
+
+
+def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:
+    port = free_tcp_port()
+    flights = [simulate("nominal", "cinego", 2)]
+    first = FakeAutopilot(flights, tcp_port=port, speed=4.0).start()
+    d = daemons(f"tcp:127.0.0.1:{port}", "--profile", str(profile_file))
+    try:
+        wait_for(lambda: first.esc_sent > 500, 15, "the first TCP stream")
+    finally:
+        first.stop()  # closes the server and the connection
+    wait_for(lambda: "reconnecting" in d.stderr(), 5, "the reconnect loop")
+    time.sleep(1.5)  # connection refused meanwhile: backoff
+    second = FakeAutopilot(flights, tcp_port=port, speed=4.0).start()
+    try:
+        wait_for(lambda: second.esc_sent > 800, 20, "the stream after reconnecting")
+        wait_for(lambda: second.messages("HEARTBEAT"), 5, "daemon heartbeat over TCP")
+    finally:
+        second.stop()
+    assert d.stop() == 0
+    err = d.stderr()
+    assert err.count("connected: tcp:127.0.0.1") >= 2 and "cannot connect" in err
+    assert second.requests
+    assert d.events()[-1]["connects"] >= 2
+
+
+def test_autopilot_without_esc_telemetry(
+    daemons: Callable[..., Daemon], profile_file: Path
+) -> None:
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    fake = FakeAutopilot(
+        [simulate("nominal", "cinego", 0)], target=("127.0.0.1", port), send_esc=False
+    ).start()
+    try:
+        wait_for(lambda: "no ESC telemetry" in d.stderr(), 12, "the no-telemetry message")
+        wait_for(
+            lambda: any("no ESC telemetry" in t for _, _, t in fake.statustexts()), 3, "STATUSTEXT"
+        )
+        wait_for(lambda: any(r.msg.system_status == 5 for r in fake.messages("HEARTBEAT")), 3, "hb")
+    finally:
+        fake.stop()
+    assert d.proc.poll() is None, "the daemon must keep waiting"
+    assert d.stop() == 0
+    assert len([r for r in fake.requests if r[1] == 291]) >= 3  # re-requested
+    assert "DSHOT_TEL_CFG" in d.stderr()
+
+
+def test_ardupilot_style_rate_check_and_signing(
+    daemons: Callable[..., Daemon], tmp_path: Path
+) -> None:
+    flight = simulate("nominal", "cinego", 4, rate_hz=200.0)
+    key = bytes(range(32))
+    key_file = tmp_path / "key.hex"
+    key_file.write_text(key.hex() + "\n")
+    # a 500 Hz preset refuses 200 Hz telemetry and says so
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--preset", "cinego", "--layout", LAYOUT)
+    fake = FakeAutopilot([flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0)
+    fake.start()
+    try:
+        wait_for(lambda: "too slow" in d.stderr(), 15, "the too-slow report")
+        wait_for(lambda: any("< 450Hz" in t for _, _, t in fake.statustexts()), 3, "STATUSTEXT")
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    assert {mid for _, mid, _ in fake.requests} >= {11030, 30}
+    assert "ardupilot" in d.stderr() and "never upsamples" in d.stderr()
+    # rescaled to 200 Hz it runs; and everything it sends is signed with the key
+    port = free_udp_port()
+    d = daemons(
+        f"udpin:127.0.0.1:{port}",
+        *("--preset", "cinego", "--layout", LAYOUT, "--rate", "200"),
+        *("--signing-key-file", str(key_file)),
+    )
+    fake = FakeAutopilot(
+        [flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0, signing_key=key
+    ).start()
+    try:
+        wait_for(fake.finished_stream.is_set, 20, "the stream")
+        time.sleep(0.3)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    assert ("ESC_TELEMETRY_1_TO_4", 5000) in {
+        ("ESC_TELEMETRY_1_TO_4", iv) for _, mid, iv in fake.requests if mid == 11030
+    }
+    got = [r.msg for r in fake.received]
+    assert got and all(getattr(m, "_signed", False) for m in got)  # unsigned would be rejected
+    states = [e["state"] for e in d.states()]
+    assert "nominal" in states and "degraded" not in states[: states.index("nominal")]
+    assert d.events()[-1]["measured_rate_hz"] == pytest.approx(200.0, rel=0.02)
+
+
+def _rss_kb(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+@pytest.mark.slow
+def test_memory_flat_over_long_accelerated_run(
+    daemons: Callable[..., Daemon], profile_file: Path
+) -> None:
+    flights = [simulate("nominal", "cinego", s) for s in range(6)] * 3  # ~2.4 min of flight
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    fake = FakeAutopilot(flights, target=("127.0.0.1", port), speed=5.0).start()
+    samples: list[tuple[float, int]] = []
+    try:
+        wait_for(lambda: fake.esc_sent > 0, 15, "the stream")
+        t0 = time.monotonic()
+        while not fake.finished_stream.is_set() and time.monotonic() - t0 < 40:
+            samples.append((time.monotonic() - t0, _rss_kb(d.proc.pid)))
+            time.sleep(0.5)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    warm = [kb for t, kb in samples if t >= 5.0]
+    assert len(warm) > 20
+    growth_mb = (max(warm[-5:]) - min(warm[:5])) / 1024
+    assert growth_mb < 3.0, samples
+    assert d.events()[-1]["counters"]["vectors"] > 50_000
+
+
+# --------------------------------------------------------------------------- the proxy
+class ImpairingProxy:
+    """UDP proxy autopilot -> daemon that drops, duplicates, reorders and corrupts packets
+    and cuts the link for ``gap`` (flight seconds); replies go back unchanged."""
+
+    def __init__(self, daemon: tuple[str, int], seed: int = 0, p: float = 0.02) -> None:
+        self.daemon = daemon
+        self.rng = random.Random(seed)
+        self.p = p
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind(("127.0.0.1", 0))
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.bind(("127.0.0.1", 0))
+        self.client: tuple[str, int] | None = None
+        self.gap: tuple[float, float] | None = None
+        self.flight_time: Callable[[float], float | None] = lambda mono: None
+        self.gap_started_mono: float | None = None
+        self.counts = dict.fromkeys(("dropped", "duplicated", "reordered", "corrupted"), 0)
+        self._held: bytes | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    @property
+    def address(self) -> tuple[str, int]:
+        a = self.front.getsockname()
+        return str(a[0]), int(a[1])
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.front.close()
+        self.back.close()
+
+    def _forward(self, data: bytes) -> None:
+        now = time.monotonic()
+        ft = self.flight_time(now)
+        if self.gap is not None and ft is not None and self.gap[0] <= ft < self.gap[1]:
+            if self.gap_started_mono is None:
+                self.gap_started_mono = now
+            return
+        r = self.rng.random()
+        p = self.p
+        out = [data]
+        if r < p:
+            self.counts["dropped"] += 1
+            return
+        if r < 2 * p:
+            self.counts["duplicated"] += 1
+            out = [data, data]
+        elif r < 3 * p and self._held is None:
+            self.counts["reordered"] += 1
+            self._held = data
+            return
+        elif r < 3.5 * p and len(data) > 12:
+            self.counts["corrupted"] += 1
+            b = bytearray(data)
+            b[self.rng.randrange(10, len(b))] ^= 0x5A
+            out = [bytes(b)]
+        for pkt in out:
+            self.back.sendto(pkt, self.daemon)
+        if self._held is not None and out[0] is not self._held:
+            self.back.sendto(self._held, self.daemon)
+            self._held = None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.front, self.back], [], [], 0.05)
+            for s in ready:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
+                if s is self.front:
+                    self.client = addr
+                    self._forward(data)
+                elif self.client is not None:
+                    self.front.sendto(data, self.client)
