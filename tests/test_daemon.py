@@ -148,7 +148,8 @@ def test_statustext_limiter_dedupe_burst_latest_wins() -> None:
     assert lim.poll(0.5) is None
     released = lim.poll(1.5)
     assert released is not None and released.text == "warm"
-    # CRITICAL passes without a token
+    # WARNING and CRITICAL pass without a token
+    assert lim.submit(1.55, "forecast", StatusText(4, "cbefore: LOC in 0.2s")) is not None
     assert lim.submit(1.6, "loc", StatusText(2, "cbefore: LOC now")) is not None
     assert lim.submit(1.7, "loc", StatusText(2, "cbefore: LOC now")) is None
     assert len(StatusText(4, "x" * 80).text) == 50
@@ -481,7 +482,10 @@ def test_gap_loss_dup_reorder_corrupt_and_intruder(
     alerts = [e for e in states if e["state"] in ("forecast", "loc")]
     assert alerts and all(e["mono"] > manoeuvre_mono for e in alerts), alerts
     warn = [ft for ft, sev, text in fake.statustexts() if sev == 4 and "LOC in" in text]
-    assert warn and warn[0] is not None and warn[0] < flight.loc_time_s
+    assert warn and warn[0] is not None and warn[0] < flight.loc_time_s, (
+        fake.statustexts(),
+        alerts,
+    )
     summary = d.events()[-1]
     assert summary["stream"]["duplicates"] > 0 and summary["stream"]["out_of_order"] > 0
     assert summary["counters"]["bad_data"] > 0 and summary["counters"]["ignored_system"] > 0

@@ -244,8 +244,9 @@ class StatusTextLimiter:
     """Rate limit and de-duplication of STATUSTEXT so a GCS is not flooded.
 
     * a message with the same ``key`` as the last one sent within ``dedupe_s`` is dropped;
-    * CRITICAL and more severe pass at once (still de-duplicated);
-    * others need a token of a bucket of ``burst`` tokens refilled one per ``refill_s``; without
+    * WARNING and more severe (forecast, LOC, too slow) pass at once, never queued behind
+      chatter (still de-duplicated; they use up a token when there is one);
+    * others (NOTICE, INFO) need a token of a bucket of ``burst`` tokens refilled one per ``refill_s``; without
       one they wait in a single slot where the latest message wins (messages describe the
       current state, so an older pending one is stale) and :meth:`poll` releases it.
     """
@@ -284,7 +285,7 @@ class StatusTextLimiter:
         if key == self._last_key and now - self._last_t < self.dedupe_s:
             self.dropped += 1
             return None
-        if msg.severity <= SEVERITY_CRITICAL:
+        if msg.severity <= SEVERITY_WARNING:
             self.tokens = max(0.0, self.tokens - 1.0)
             return self._send(now, key, msg)
         if self.tokens >= 1.0:
