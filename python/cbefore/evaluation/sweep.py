@@ -24,7 +24,7 @@ import math
 import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -361,7 +361,6 @@ def rank(rows: Sequence[SweepRow], objective: Objective) -> list[SweepRow]:
 class _Dask:
     client: Any
     cluster: Any = None
-    closers: list[Any] = field(default_factory=list)
 
     def close(self) -> None:
         self.client.close()

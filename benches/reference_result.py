@@ -1,0 +1,217 @@
+"""Regenerates the reference result in docs/results/ (tables, plots, README with the commands).
+
+    python benches/reference_result.py [--data /tmp/cbefore-reference] [--out docs/results]
+                                       [--jobs 2] [--loc 50] [--nominal 12] [--flyaway 4]
+
+1. Simulator, per platform (cinego, datacan75): an evaluation set (seeds 0..) and a disjoint
+   calibration set (seeds 1000..); four profiles calibrated on the calibration set only: the
+   paper's three signals {u_p,u_q,u_r} and {u_p,u_q}, each with the data-driven and the
+   assumed LOC distribution; ``cbefore evaluate --baselines`` on the evaluation set.
+2. Real Betaflight logs (/work/shared/data/real, nominal only): false alarms of the
+   simulator-calibrated cinego profiles and of the built-in profile.
+3. ArduPilot SITL tlogs (/work/shared/data/sitl, 200 Hz, ArduPilot motor order): profiles at
+   200 Hz calibrated on ``nominal-aggressive-1`` (assumed LOC), evaluated on the other six logs
+   (LOC from attitude, manoeuvre start = the first gain change, from the data README).
+
+Every command is run through the ``cbefore`` CLI and written to ``OUT/README.md``. The
+calibration flights' names are appended to each profile's provenance so that ``evaluate``
+can check that no evaluation flight was used for calibration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path("/work/shared/data")
+PRESET = {"cinego": "cinego", "datacan75": "datacan75"}
+SIGNAL_SETS = {"3sig": "u_p,u_q,u_r", "2sig": "u_p,u_q"}
+
+#: SITL gain-change times on the log's record clock (s from the first message), data README.
+SITL_MANOEUVRE_LOG_S = {
+    "ardupilot-copter-4.7dev-sitl-mistuned-crash.tlog": 66.6,
+    "ardupilot-copter-4.7dev-sitl-rate-p-lowered-crash.tlog": 63.3,
+    "ardupilot-copter-4.7dev-sitl-rate-ff-raised-crash.tlog": 63.3,
+    "ardupilot-copter-4.7dev-sitl-rate-p-raised-oscillation-no-crash.tlog": 63.3,
+    "ardupilot-copter-4.7dev-sitl-rate-d-raised-oscillation-no-crash.tlog": 63.3,
+}
+SITL_CALIBRATION = "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+
+COMMANDS: list[str] = []
+
+
+def sh(args: list[str], *, stdout: Path | None = None) -> str:
+    """Runs a cbefore command, records it, returns stdout (and writes it to ``stdout``)."""
+    shown = " ".join(shlex.quote(a) for a in args)
+    COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    print(f"$ {shown}", flush=True)
+    t0 = time.perf_counter()
+    res = subprocess.run(args, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        sys.stderr.write(res.stdout + res.stderr)
+        raise SystemExit(f"command failed ({res.returncode}): {shown}")
+    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
+    if stdout is not None:
+        stdout.write_text(res.stdout, encoding="utf-8")
+    return res.stdout
+
+
+def name_calibration_flights(profile: Path, files: list[Path]) -> None:
+    """Appends the calibration flights' names to the profile's provenance."""
+    from cbefore import Profile
+
+    doc = json.loads(profile.read_text(encoding="utf-8"))
+    doc["provenance"] += "; calibration flights: " + ", ".join(f.name for f in files)
+    text = json.dumps(doc, indent=2)
+    Profile.from_json(text)  # still valid
+    profile.write_text(text + "\n", encoding="utf-8")
+
+
+def simulator_part(data: Path, out: Path, args: argparse.Namespace) -> dict[str, list[Path]]:
+    cb = "cbefore"
+    profiles: dict[str, list[Path]] = {}
+    for plat in ("cinego", "datacan75"):
+        ev, cal = data / plat / "eval", data / plat / "cal"
+        for d, loc, nom, fly, seed in (
+            (ev, args.loc, args.nominal, args.flyaway, 0),
+            (cal, args.cal, args.cal, 0, 1000),
+        ):
+            if not (d / "manifest.json").exists():
+                sh([cb, "dataset", "-o", str(d), "--platform", plat, "--loc", str(loc),
+                    "--nominal", str(nom), "--flyaway", str(fly), "--seed-start", str(seed),
+                    "--format", "csv", "--jobs", str(args.jobs), "--no-progress"])  # fmt: skip
+        noms = sorted(cal.glob(f"{plat}_nominal_*.csv"))
+        locs = sorted(cal.glob(f"{plat}_loc_*.csv"))
+        profiles[plat] = []
+        for sk, sig in SIGNAL_SETS.items():
+            for ref in ("data", "assumed"):
+                p = data / plat / f"profile_{sk}_{ref}.json"
+                cmd = [cb, "calibrate", *map(str, noms)]
+                if ref == "data":
+                    cmd += ["--loc", *map(str, locs)]
+                cmd += ["--preset", PRESET[plat], "--layout", "betaflight-quadx",
+                        "--signals", sig, "-o", str(p), "--name", f"{plat} {sk} {ref}-LOC"]  # fmt: skip
+                sh(cmd)
+                name_calibration_flights(p, noms + (locs if ref == "data" else []))
+                profiles[plat].append(p)
+        prof_args = []
+        for p in profiles[plat]:
+            label = p.stem.removeprefix("profile_").replace("_", " ")
+            prof_args += ["--profile", f"{label}={p}"]
+        sh([cb, "evaluate", str(ev), *prof_args, "--baselines", "--jobs", str(args.jobs),
+            "--per-flight", str(out / f"{plat}_per_flight.csv"),
+            "--markdown", str(out / f"{plat}_table.md"), "--no-progress"],
+           stdout=out / f"{plat}_evaluate.txt")  # fmt: skip
+        # figures: one LOC flight of the evaluation set
+        flight = ev / f"{plat}_loc_0000.csv"
+        p2 = data / plat / "profile_2sig_data.json"
+        sh([cb, "plot", "ews", str(flight), "--profile", str(p2), "--signal", "u_q",
+            "-o", str(out / f"{plat}_ews_u_q.png")])  # fmt: skip
+        sh([cb, "plot", "detectors", str(flight), "--profile", str(p2),
+            "-o", str(out / f"{plat}_detectors.png")])  # fmt: skip
+        sh([cb, "plot", "performance", str(out / f"{plat}_per_flight.csv"),
+            "-o", str(out / f"{plat}_performance.png")])  # fmt: skip
+        sh([cb, "plot", "references", "--profile", f"data-driven={p2}",
+            "--profile", f"assumed={data / plat / 'profile_2sig_assumed.json'}",
+            "-o", str(out / f"{plat}_references.png")])  # fmt: skip
+    return profiles
+
+
+def real_part(data: Path, out: Path, profiles: dict[str, list[Path]], jobs: int) -> None:
+    from cbefore.profiles import builtin_profile, save_profile
+
+    bp = data / "builtin_cinego.json"
+    save_profile(builtin_profile("cinego", layout="betaflight-quadx"), bp)
+    prof_args = ["--profile", f"built-in cinego 3sig={bp}"]
+    for p in profiles["cinego"]:
+        label = "sim-calibrated cinego " + p.stem.removeprefix("profile_").replace("_", " ")
+        prof_args += ["--profile", f"{label}={p}"]
+    sh(["cbefore", "evaluate", str(SHARED / "real"), *prof_args, "--jobs", str(jobs),
+        "--per-flight", str(out / "real_betaflight_per_flight.csv"),
+        "--markdown", str(out / "real_betaflight_table.md"), "--no-progress"],
+       stdout=out / "real_betaflight_evaluate.txt")  # fmt: skip
+
+
+def sitl_part(data: Path, out: Path, jobs: int) -> None:
+    from cbefore.sources import read_log
+
+    sitl = SHARED / "sitl"
+    flights = []
+    for f in sorted(sitl.glob("*.tlog")):
+        if f.name == SITL_CALIBRATION:
+            continue
+        log = read_log(f)[0]
+        start_log = SITL_MANOEUVRE_LOG_S.get(f.name)
+        start = None
+        if start_log is not None and log.t_log_s is not None:
+            start = round(float(np.interp(start_log, log.t_log_s, log.t_s)), 3)
+        loc = log.loc_time_s()
+        flights.append(
+            {
+                "file": str(f),
+                "labels": {
+                    "scenario": "gain-change" if start_log is not None else "nominal",
+                    "loc_time_s": None if loc is None else round(loc, 3),
+                    "manoeuvre_start_s": start,
+                    "flyaway_time_s": None,
+                },
+            }
+        )
+    manifest = out / "sitl_manifest.json"
+    manifest.write_text(
+        json.dumps(
+            {
+                "description": "ArduPilot SITL tlogs: LOC from attitude (eq. 1), manoeuvre "
+                "start = first gain change (data README), both on the reader's t_s clock",
+                "flights": flights,
+            },
+            indent=2,
+        )
+        + "\n",
+        encoding="utf-8",
+    )
+    prof_args = []
+    for sk, sig in SIGNAL_SETS.items():
+        p = data / f"sitl_profile_{sk}_assumed.json"
+        sh(["cbefore", "calibrate", str(sitl / SITL_CALIBRATION), "--preset", "cinego",
+            "--layout", "ardupilot-quadx", "--rate", "200", "--signals", sig, "-o", str(p),
+            "--name", f"sitl 200 Hz {sk} assumed-LOC"])  # fmt: skip
+        name_calibration_flights(p, [sitl / SITL_CALIBRATION])
+        prof_args += ["--profile", f"{sk} assumed={p}"]
+    sh(["cbefore", "evaluate", str(manifest), *prof_args, "--baselines", "--jobs", str(jobs),
+        "--per-flight", str(out / "sitl_per_flight.csv"),
+        "--markdown", str(out / "sitl_table.md"), "--no-progress"],
+       stdout=out / "sitl_evaluate.txt")  # fmt: skip
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=Path("/tmp/cbefore-reference"))
+    ap.add_argument("--out", type=Path, default=REPO / "docs" / "results")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--loc", type=int, default=50)
+    ap.add_argument("--nominal", type=int, default=12)
+    ap.add_argument("--flyaway", type=int, default=4)
+    ap.add_argument("--cal", type=int, default=10, help="calibration flights per scenario")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    args.data.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    profiles = simulator_part(args.data, args.out, args)
+    real_part(args.data, args.out, profiles, args.jobs)
+    sitl_part(args.data, args.out, args.jobs)
+    (args.out / "commands.txt").write_text("\n".join(COMMANDS) + "\n", encoding="utf-8")
+    print(f"done in {time.perf_counter() - t0:.0f} s; commands in {args.out / 'commands.txt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
