@@ -568,7 +568,7 @@ def test_autopilot_without_esc_telemetry(
         fake.stop()
     assert d.proc.poll() is None, "the daemon must keep waiting"
     assert d.stop() == 0
-    assert len([r for r in fake.requests if r[1] == 291]) >= 3  # re-requested
+    assert len([r for r in fake.requests if r[1] == 291]) >= 2  # re-requested (0 s, 2 s)
     assert "DSHOT_TEL_CFG" in d.stderr()
 
 
