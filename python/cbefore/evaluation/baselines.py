@@ -112,11 +112,13 @@ def ac1_prior(ews: FloatArray, window: int) -> FloatArray:
     for j in range(k):
         v = sliding_window_view(e[:, j], window)
         finite = np.isfinite(v)
-        nonneg = np.where(finite & (v >= 0), v, np.nan)
-        has = np.any(np.isfinite(nonneg), axis=1)
-        med = np.zeros(v.shape[0])
-        if has.any():
-            med[has] = np.nanmedian(nonneg[has], axis=1)
+        # median of the non-negative values per row: sort with the others (NaN) last
+        srt = np.sort(np.where(finite & (v >= 0), v, np.nan), axis=1)
+        m = np.sum(np.isfinite(srt), axis=1)
+        rows = np.arange(srt.shape[0])
+        lo = srt[rows, np.maximum(m - 1, 0) // 2]
+        hi = srt[rows, np.minimum(m // 2, window - 1)]
+        med = np.where(m > 0, 0.5 * (lo + hi), 0.0)
         med[finite.sum(axis=1) < window / 2] = np.nan
         priors[:, j] = med
     out[window - 1 :] = priors.mean(axis=1)
