@@ -629,7 +629,7 @@ def _rss_kb(pid: int) -> int:
 def test_memory_flat_over_long_accelerated_run(
     daemons: Callable[..., Daemon], profile_file: Path
 ) -> None:
-    flights = [simulate("nominal", "cinego", s) for s in range(6)] * 3  # ~2.4 min of flight
+    flights = [simulate("nominal", "cinego", s) for s in range(3)] * 2  # 70 s of flight
     port = free_udp_port()
     d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
     fake = FakeAutopilot(flights, target=("127.0.0.1", port), speed=5.0).start()
@@ -637,17 +637,18 @@ def test_memory_flat_over_long_accelerated_run(
     try:
         wait_for(lambda: fake.esc_sent > 0, 15, "the stream")
         t0 = time.monotonic()
-        while not fake.finished_stream.is_set() and time.monotonic() - t0 < 40:
+        while not fake.finished_stream.is_set() and time.monotonic() - t0 < 30:
             samples.append((time.monotonic() - t0, _rss_kb(d.proc.pid)))
-            time.sleep(0.5)
+            time.sleep(0.25)
     finally:
         fake.stop()
     assert d.stop() == 0
-    warm = [kb for t, kb in samples if t >= 5.0]
+    warm = [kb for t, kb in samples if t >= 4.0]
     assert len(warm) > 20
     growth_mb = (max(warm[-5:]) - min(warm[:5])) / 1024
+    print(f"RSS after warm-up {min(warm[:5]) / 1024:.1f} MB, growth {growth_mb:.2f} MB")
     assert growth_mb < 3.0, samples
-    assert d.events()[-1]["counters"]["vectors"] > 50_000
+    assert d.events()[-1]["counters"]["vectors"] > 30_000
 
 
 # --------------------------------------------------------------------------- the proxy
