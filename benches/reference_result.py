@@ -193,7 +193,9 @@ def sitl_part(data: Path, out: Path, jobs: int) -> None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--data", type=Path, default=Path("/tmp/cbefore-reference"))
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "results")
     ap.add_argument("--jobs", type=int, default=2)

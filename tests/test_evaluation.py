@@ -59,12 +59,30 @@ def _table() -> list[Any]:
         _loc("F", [10.0], [0.0]),  # FN: at the label is not before it
         classify(flight="G", method="m", category="nominal", warnings=Warnings.of([])),
         classify(flight="H", method="m", category="nominal", warnings=Warnings.of([3.0])),
-        classify(flight="I", method="m", category="flyaway", warnings=Warnings.of([6.0]),
-                 flyaway_time_s=9.0, manoeuvre_start_s=5.0),  # fmt: skip
-        classify(flight="J", method="m", category="flyaway", warnings=Warnings.of([9.5]),
-                 flyaway_time_s=9.0, manoeuvre_start_s=5.0),  # fmt: skip
-        classify(flight="K", method="m", category="flyaway", warnings=Warnings.of([2.0]),
-                 flyaway_time_s=9.0, manoeuvre_start_s=5.0),  # fmt: skip
+        classify(
+            flight="I",
+            method="m",
+            category="flyaway",
+            warnings=Warnings.of([6.0]),
+            flyaway_time_s=9.0,
+            manoeuvre_start_s=5.0,
+        ),
+        classify(
+            flight="J",
+            method="m",
+            category="flyaway",
+            warnings=Warnings.of([9.5]),
+            flyaway_time_s=9.0,
+            manoeuvre_start_s=5.0,
+        ),
+        classify(
+            flight="K",
+            method="m",
+            category="flyaway",
+            warnings=Warnings.of([2.0]),
+            flyaway_time_s=9.0,
+            manoeuvre_start_s=5.0,
+        ),
         classify(flight="X", method="other", category="nominal", warnings=Warnings.of([1.0])),
     ]
 
@@ -189,9 +207,7 @@ def _write_csv(path: Path, t: np.ndarray, rpm: np.ndarray, roll: np.ndarray) -> 
         fh.write("t_s,rpm_0,rpm_1,rpm_2,rpm_3,roll_deg,pitch_deg,armed\n")
         for i in range(t.size):
             r = rpm[i]
-            fh.write(
-                f"{t[i]:.4f},{r[0]:.3f},{r[1]:.3f},{r[2]:.3f},{r[3]:.3f},{roll[i]:.2f},0,1\n"
-            )
+            fh.write(f"{t[i]:.4f},{r[0]:.3f},{r[1]:.3f},{r[2]:.3f},{r[3]:.3f},{roll[i]:.2f},0,1\n")
 
 
 def _sidecar(path: Path, **labels: Any) -> None:
@@ -304,9 +320,19 @@ def test_evaluate_cli_end_to_end(
     out = tmp_path / "pf.csv"
     md = tmp_path / "t.md"
     code = main(
-        ["evaluate", str(crafted["dir"]), "--profile", f"crafted={crafted['profile']}",
-         "--baselines", "--per-flight", str(out), "--markdown", str(md), "--json",
-         "--no-progress"]  # fmt: skip
+        [
+            "evaluate",
+            str(crafted["dir"]),
+            "--profile",
+            f"crafted={crafted['profile']}",
+            "--baselines",
+            "--per-flight",
+            str(out),
+            "--markdown",
+            str(md),
+            "--json",
+            "--no-progress",
+        ]
     )
     assert code == 0
     doc = json.loads(capsys.readouterr().out)
@@ -330,7 +356,9 @@ def test_evaluate_cli_end_to_end(
     with out.open(encoding="utf-8") as fh:
         per = list(csv.DictReader(fh))
     assert len(per) == 3 * 4
-    loc_cb = next(r for r in per if r["flight"] == "x_loc_0001.csv" and r["method"].startswith("C-"))
+    loc_cb = next(
+        r for r in per if r["flight"] == "x_loc_0001.csv" and r["method"].startswith("C-")
+    )
     first = float(loc_cb["first_warning_s"])
     assert 5.0 < first < 9.0
     assert float(loc_cb["lead_time_s"]) == pytest.approx(9.0 - first)

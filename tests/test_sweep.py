@@ -55,7 +55,10 @@ def test_split_is_per_scenario_and_disjoint() -> None:
         "x_loc_0000.csv", "x_loc_0001.csv", "x_loc_0002.csv",
     ]  # fmt: skip
     assert {s.name for s in ev} == {
-        "x_nominal_0002.csv", "x_nominal_0003.csv", "x_loc_0003.csv", "x_loc_0004.csv"
+        "x_nominal_0002.csv",
+        "x_nominal_0003.csv",
+        "x_loc_0003.csv",
+        "x_loc_0004.csv",
     }
     with pytest.raises(ConfigError):
         split_specs(specs, 1.0)
@@ -65,8 +68,22 @@ def test_split_is_per_scenario_and_disjoint() -> None:
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("sweepdata")
     code = main(
-        ["dataset", "-o", str(d), "--platform", "cinego", "--loc", "2", "--nominal", "2",
-         "--seed-start", "500", "--format", "csv", "--no-progress"]  # fmt: skip
+        [
+            "dataset",
+            "-o",
+            str(d),
+            "--platform",
+            "cinego",
+            "--loc",
+            "2",
+            "--nominal",
+            "2",
+            "--seed-start",
+            "500",
+            "--format",
+            "csv",
+            "--no-progress",
+        ]
     )
     assert code == 0
     return d
@@ -119,9 +136,24 @@ def test_sweep_cli(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str
     out = tmp_path / "s.csv"
     best = tmp_path / "best.json"
     code = main(
-        ["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
-         "--signals", "u_p,u_q", "--lambda", "0.85,0.9", "--csv", str(out), "--json",
-         "--write-best", str(best), "--no-progress"]  # fmt: skip
+        [
+            "sweep",
+            str(tiny),
+            "--preset",
+            "cinego",
+            "--layout",
+            "betaflight-quadx",
+            "--signals",
+            "u_p,u_q",
+            "--lambda",
+            "0.85,0.9",
+            "--csv",
+            str(out),
+            "--json",
+            "--write-best",
+            str(best),
+            "--no-progress",
+        ]
     )
     assert code == 0
     doc = json.loads(capsys.readouterr().out)

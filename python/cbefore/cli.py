@@ -23,7 +23,16 @@ EXIT_TOO_SLOW = 4
 EXIT_INTERRUPTED = 130
 
 #: Command modules under ``cbefore.commands``, in ``--help`` order.
-COMMANDS: tuple[str, ...] = ("demo", "simulate", "calibrate", "replay", "monitor", "evaluate", "plot", "sweep")
+COMMANDS: tuple[str, ...] = (
+    "demo",
+    "simulate",
+    "calibrate",
+    "replay",
+    "monitor",
+    "evaluate",
+    "plot",
+    "sweep",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

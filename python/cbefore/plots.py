@@ -211,8 +211,14 @@ def plot_detector_forecast(
     ax.plot(t, dt, lw=1.0, color="tab:red", label="forecast dt_LOC")
     if loc_time_s is not None:
         before = t <= loc_time_s
-        ax.plot(t[before], loc_time_s - t[before], lw=0.8, ls="--", color="k",
-                label="actual time to LOC")
+        ax.plot(
+            t[before],
+            loc_time_s - t[before],
+            lw=0.8,
+            ls="--",
+            color="k",
+            label="actual time to LOC",
+        )
     first = _first_warning(res)
     if first is not None:
         tw, d0 = first

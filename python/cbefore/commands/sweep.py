@@ -27,7 +27,15 @@ from tqdm import tqdm
 import cbefore
 from cbefore.errors import ConfigError
 from cbefore.evaluation.dataset import find_flights
-from cbefore.evaluation.sweep import Grid, Objective, SweepRow, build_profile, make_tasks, split_specs, sweep
+from cbefore.evaluation.sweep import (
+    Grid,
+    Objective,
+    SweepRow,
+    build_profile,
+    make_tasks,
+    split_specs,
+    sweep,
+)
 from cbefore.profiles import save_profile
 
 __all__ = ["register", "run"]
@@ -221,7 +229,11 @@ def run(args: argparse.Namespace) -> int:
         )
         save_profile(build_profile(task, best.threshold), args.write_best)
     if args.json:
-        print(json.dumps({"objective": objective.describe(), "rows": [r.as_dict() for r in rows]}, indent=2))
+        print(
+            json.dumps(
+                {"objective": objective.describe(), "rows": [r.as_dict() for r in rows]}, indent=2
+            )
+        )
         return 0
     print()
     print(table(rows[: args.top]))

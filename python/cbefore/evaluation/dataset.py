@@ -138,9 +138,7 @@ def find_flights(dataset: str | os.PathLike[str]) -> list[FlightSpec]:
     files = sorted(
         f
         for f in p.iterdir()
-        if f.is_file()
-        and f.suffix.lower() in _EXTENSIONS
-        and not f.name.endswith(".labels.json")
+        if f.is_file() and f.suffix.lower() in _EXTENSIONS and not f.name.endswith(".labels.json")
     )
     if not files:
         raise ConfigError(f"{p}: no flight logs ({', '.join(_EXTENSIONS)}) and no manifest.json")

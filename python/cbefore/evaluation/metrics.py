@@ -175,7 +175,9 @@ def classify(
     early = start is not None and t_on.size > 0 and bool(t_on[0] < start)
     in_time = t_on.size > 0 and bool(t_on[0] < end)
     if category == "flyaway":
-        out.outcome = "flyaway_early" if early else "flyaway_detected" if in_time else "flyaway_missed"
+        out.outcome = (
+            "flyaway_early" if early else "flyaway_detected" if in_time else "flyaway_missed"
+        )
         return out
     if early:
         out.outcome = "early_FP"

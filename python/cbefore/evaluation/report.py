@@ -47,9 +47,7 @@ def table_rows(summaries: Sequence[MethodSummary]) -> list[list[str]]:
     """Cells of the table, one list per method."""
     rows = []
     for s in summaries:
-        err = (
-            f"{_f(s.error_mean_s)} ({_f(s.error_std_s)})" if s.error_mean_s is not None else "–"
-        )
+        err = f"{_f(s.error_mean_s)} ({_f(s.error_std_s)})" if s.error_mean_s is not None else "–"
         lead = (
             f"{_f(s.lead_median_s, 2)} / {_f(s.lead_min_s, 2)}"
             if s.lead_median_s is not None
@@ -85,7 +83,9 @@ def table_text(summaries: Sequence[MethodSummary]) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(TABLE_COLUMNS))]
     lines = []
     for j, r in enumerate(rows):
-        cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
+        cells = [r[0].ljust(widths[0])] + [
+            c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)
+        ]
         lines.append("  ".join(cells))
         if j == 0:
             lines.append("  ".join("-" * w for w in widths))

@@ -89,7 +89,7 @@ class FileResult:
 def method_names(cfg: EvalConfig) -> list[str]:
     """The table's rows in order."""
     names: list[str] = []
-    for label, prof in cfg.profiles:
+    for label, _prof in cfg.profiles:
         names.append(f"C-BeFore [{label}]")
     if cfg.baselines:
         for label, prof in cfg.profiles:
@@ -260,9 +260,7 @@ def evaluate(
     progress: Callable[[int], None] | None = None,
 ) -> Evaluation:
     """Evaluates every flight of ``dataset`` (folder, manifest or specs)."""
-    specs = (
-        find_flights(dataset) if isinstance(dataset, str | Path) else list(dataset)
-    )
+    specs = find_flights(dataset) if isinstance(dataset, str | Path) else list(dataset)
     results: list[FileResult] = []
     if jobs <= 1 or len(specs) <= 1:
         for s in specs:
@@ -288,4 +286,3 @@ def evaluate(
                 f"(calibrated on them?): {', '.join(hits[:8])}{' ...' if len(hits) > 8 else ''}"
             )
     return Evaluation(config=cfg, outcomes=outcomes, flights=flights, notes=notes, warnings=warns)
-

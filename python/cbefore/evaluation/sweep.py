@@ -376,17 +376,17 @@ def _dask(scheduler: str, jobs: int) -> _Dask:
             f"--scheduler {scheduler} needs Dask distributed: pip install 'dask[distributed]'"
         ) from e
     if scheduler == "local-dask":
-        cluster = LocalCluster(
+        cluster = LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=max(1, jobs),
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
         )
-        return _Dask(client=Client(cluster), cluster=cluster)
+        return _Dask(client=Client(cluster), cluster=cluster)  # type: ignore[no-untyped-call]
     if scheduler.startswith(("tcp://", "tls://")):
         try:
-            return _Dask(client=Client(scheduler, timeout="10s"))
+            return _Dask(client=Client(scheduler, timeout="10s"))  # type: ignore[no-untyped-call]
         except OSError as e:
             raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {e}") from e
     raise ConfigError(f"scheduler {scheduler!r}; allowed: processes, local-dask, tcp://host:port")
@@ -423,7 +423,7 @@ def sweep(
             futures = dk.client.map(run_task, list(tasks), pure=False)
             done: dict[int, list[SweepRow]] = {}
             index = {f.key: i for i, f in enumerate(futures)}
-            for fut in as_completed(futures):
+            for fut in as_completed(futures):  # type: ignore[no-untyped-call]
                 done[index[fut.key]] = fut.result()
                 if progress:
                     progress(1)
