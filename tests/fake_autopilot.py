@@ -35,8 +35,8 @@ import numpy as np
 
 os.environ["MAVLINK20"] = "1"
 
-from cbefore.sim import Flight, simulate  # noqa: E402
-from cbefore.sources.mavlink import load_dialect  # noqa: E402
+from cbefore.sim import Flight, simulate
+from cbefore.sources.mavlink import load_dialect
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 ESC_STATUS = 291
@@ -155,7 +155,9 @@ class FakeAutopilot:
         return [r for r in list(self.received) if r.msg.get_type() == mtype]
 
     def statustexts(self) -> list[tuple[float | None, int, str]]:
-        return [(r.flight_t, int(r.msg.severity), str(r.msg.text)) for r in self.messages("STATUSTEXT")]
+        return [
+            (r.flight_t, int(r.msg.severity), str(r.msg.text)) for r in self.messages("STATUSTEXT")
+        ]
 
     # -------------------------------------------------------------------- I/O
     def _send(self, data: bytes) -> None:
@@ -279,7 +281,7 @@ class FakeAutopilot:
         roll = math.radians(float(f.roll_deg[i]))
         pitch = math.radians(float(f.pitch_deg[i]))
         if self.style == "px4":
-            us = int(round(sender_s * 1e6))
+            us = round(sender_s * 1e6)
             if self.send_esc:
                 esc = self.mav.esc_status_encode(0, us, rpm, [16.0] * 4, [5.0] * 4)
                 self._send(esc.pack(self.mav))
@@ -318,7 +320,9 @@ def free_tcp_port() -> int:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--port", type=int, default=14550, help="daemon's UDP port on 127.0.0.1")
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--scenario", default="yaw-loc")

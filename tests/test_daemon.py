@@ -50,7 +50,7 @@ from cbefore.sim import simulate
 from cbefore.sources.mavlink import load_dialect
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port  # noqa: E402
+from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
 
 LAYOUT = "betaflight-quadx"
 LATE_MANOEUVRE = {"manoeuvre_start_s": 8.0}
@@ -402,7 +402,7 @@ def test_px4_accelerated_warns_before_loc_and_sigint(
     _check_outputs(fake)
     ev = d.events()
     assert ev[0]["event"] == "start" and ev[-1]["event"] == "summary" and ev[-1]["signal"] == 2
-    fc = [e for e in d.states() if e["state"] == "forecast"][0]
+    fc = next(e for e in d.states() if e["state"] == "forecast")
     assert len(fc["window_probability"]) == 3 and len(fc["posterior"]) == 2
     assert fc["dt_loc"] > 0 and fc["alert"].startswith("cbefore: LOC in")
     assert ev[-1]["stream"]["accepted"] == len(loc_flight.t_s)
@@ -429,7 +429,7 @@ def test_realtime_px4_stream(
     assert summary["measured_rate_hz"] == pytest.approx(500.0, rel=0.02)
     assert summary["processing_latency_us"]["p50"] < 2000
     # receipt-to-alert: the alert left the daemon soon after the packet that caused it arrived
-    fc = [e for e in d.states() if e["state"] == "forecast"][0]
+    fc = next(e for e in d.states() if e["state"] == "forecast")
     assert fc["sent_mono"] - fc["recv_mono"] < 0.01
 
 
@@ -497,9 +497,7 @@ def test_udp_link_loss_and_autopilot_restart(
     daemons: Callable[..., Daemon], profile_file: Path
 ) -> None:
     port = free_udp_port()
-    d = daemons(
-        f"udpin:127.0.0.1:{port}", "--profile", str(profile_file), "--link-timeout", "1"
-    )
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file), "--link-timeout", "1")
     flights = [simulate("nominal", "cinego", 1)]
     first = FakeAutopilot(flights, target=("127.0.0.1", port), speed=4.0).start()
     wait_for(lambda: any(e["state"] == "warming_up" for e in d.states()), 15, "warming up")
