@@ -11,6 +11,7 @@ line, is flushed and synced, and the process exits 0.
 
 from __future__ import annotations
 
+import gc
 import math
 import select
 import signal
@@ -336,6 +337,8 @@ def run_daemon(
             old.append((s, signal.signal(s, stop)))
     try:
         runner = _Runner(profile, opts)
+        gc.collect()
+        gc.freeze()  # start-up objects (numpy, pymavlink, dialect) leave the GC's scans
         if on_ready is not None:
             on_ready()
         return runner.run(stop)
