@@ -1,0 +1,117 @@
+//! Replays every input in `fuzz/regressions/<target>/` through the fuzz targets' own checks
+//! (`fuzz/src/checks.rs`, included below), so crashes found by `scripts/fuzz.sh` stay fixed in
+//! a plain stable `cargo test`. Also replays the seed corpora in `fuzz/corpus/<target>/`.
+//!
+//! Files named `open-*` are findings reported but not fixed yet: the default test replays them
+//! with those findings' checks relaxed (they must still not panic otherwise); the ignored test
+//! `open_findings_are_fixed` runs them with every check (`cargo test -- --ignored`), and passes
+//! once the core is fixed (then drop the `open-` prefix).
+#![allow(unsafe_code)] // only the counting allocator below; the library itself forbids unsafe code
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // a harness
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+#[path = "../../../fuzz/src/checks.rs"]
+mod checks;
+
+use checks::Strict;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: delegates every call to System unchanged; only counts them.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> usize {
+    ALLOCS.load(Ordering::Relaxed)
+}
+
+fn fuzz_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz")
+}
+
+fn files(kind: &str, target: &str) -> Vec<PathBuf> {
+    let dir = fuzz_dir().join(kind).join(target);
+    let mut out: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(rd) => rd
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file())
+            .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    out.sort();
+    out
+}
+
+fn is_open(p: &Path) -> bool {
+    p.file_name().unwrap().to_string_lossy().starts_with("open-")
+}
+
+fn replay(p: &Path, target: &str, strict: Strict) {
+    let data = std::fs::read(p).unwrap();
+    eprintln!("replaying {} ({} bytes)", p.display(), data.len());
+    match target {
+        "stream_push" => {
+            checks::stream_push(&data, allocs);
+        }
+        "profile_json" => {
+            checks::profile_json(&data);
+        }
+        "restore_state" => {
+            checks::restore_state(&data, allocs, strict);
+        }
+        _ => unreachable!(),
+    }
+}
+
+const TARGETS: [&str; 3] = ["stream_push", "profile_json", "restore_state"];
+
+// One test for everything that counts allocations: the counter is global and the harness runs
+// tests on parallel threads.
+#[test]
+fn fuzz_regressions_and_seeds_pass() {
+    let mut n = 0;
+    for target in TARGETS {
+        for p in files("regressions", target)
+            .into_iter()
+            .chain(files("corpus", target))
+        {
+            let strict = if is_open(&p) {
+                Strict::KNOWN_OPEN_RELAXED
+            } else {
+                Strict::ALL
+            };
+            replay(&p, target, strict);
+            n += 1;
+        }
+    }
+    assert!(n > 0, "no regression or seed inputs found under {}", fuzz_dir().display());
+}
+
+#[test]
+#[ignore = "open findings F1/F2 (docs/reliability.md): passes once restore_state is fixed"]
+fn open_findings_are_fixed() {
+    for target in TARGETS {
+        for p in files("regressions", target).into_iter().filter(|p| is_open(p)) {
+            replay(&p, target, Strict::ALL);
+        }
+    }
+}
