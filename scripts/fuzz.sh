@@ -25,8 +25,7 @@ if [ "$san" != "none" ]; then
     export RUSTC_BOOTSTRAP=1
 fi
 start=$(date +%s)
-cargo fuzz build --sanitizer "$san" "${targets[@]/#/}" 2>&1 | tail -n 1 || { echo "build failed" >&2; exit 2; }
-# cargo fuzz build builds every target when none is named; the line above names none or all.
+if ! cargo fuzz build --sanitizer "$san" >artifacts-build.log 2>&1; then tail -n 20 artifacts-build.log >&2; echo "build failed" >&2; exit 2; fi
 echo "build: $(( $(date +%s) - start )) s"
 status=0
 for t in "${targets[@]}"; do
