@@ -31,8 +31,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 os.environ["MAVLINK20"] = "1"
 
 from cbefore.sim import Flight, simulate
@@ -341,7 +339,7 @@ def main() -> None:
         fake.stop()
     for ft, sev, text in fake.statustexts():
         print(f"{ft if ft is None else round(ft, 3)} sev={sev} {text}")
-    print("LOC label at", flight.loc_time_s, "ESC sent", fake.esc_sent, np.int64(0))
+    print("LOC label at", flight.loc_time_s, "ESC sent", fake.esc_sent)
 
 
 if __name__ == "__main__":
