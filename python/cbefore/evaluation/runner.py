@@ -167,7 +167,7 @@ def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
     for fl in flights:
         seed = spec.seed
         if seed is None:
-            m = re.search(r"_(\d+)\.[^.]+$", spec.name)
+            m = re.search(r"_(?:loc|nominal|flyaway)_(\d+)\.[^.]+$", spec.name)
             seed = int(m.group(1)) if m else None
         out.flights.append(
             FlightInfo(
