@@ -16,6 +16,17 @@ use serde::{Deserialize, Serialize};
 use crate::reference::{Reference, W1Table};
 use crate::ring::Ring;
 
+/// Which sorted positions a [`SortedWindow::push`] changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindowChange {
+    /// The sorted values are unchanged (a non-finite value replaced a non-finite one).
+    Unchanged,
+    /// Same length; positions `lo..=hi` hold new values (ranks outside kept theirs).
+    Range(usize, usize),
+    /// The number of finite values changed: every rank may have moved.
+    Resized,
+}
+
 /// A window of the last `D` values kept sorted (finite values only) for medians and W1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SortedWindow {
@@ -54,7 +65,7 @@ impl SortedWindow {
 
     /// Pushes `v`, evicting the oldest value when full. O(log D) searches plus one shift of
     /// the values between the evicted and the inserted positions; no allocation.
-    pub fn push(&mut self, v: f64) {
+    pub fn push(&mut self, v: f64) -> WindowChange {
         let stored = if v.is_finite() { v } else { f64::NAN };
         let evicted = self.ring.push(stored);
         let old_idx = match evicted {
@@ -72,21 +83,25 @@ impl SortedWindow {
                 if pos > i {
                     self.sorted.copy_within(i + 1..pos, i);
                     self.sorted[pos - 1] = stored;
+                    WindowChange::Range(i, pos - 1)
                 } else {
                     self.sorted.copy_within(pos..i, pos + 1);
                     self.sorted[pos] = stored;
+                    WindowChange::Range(pos, i)
                 }
             }
             (Some(i), false) => {
                 self.sorted.remove(i);
+                WindowChange::Resized
             }
             (None, true) => {
                 let pos = self
                     .sorted
                     .partition_point(|p| p.total_cmp(&stored).is_lt());
                 self.sorted.insert(pos, stored);
+                WindowChange::Resized
             }
-            (None, false) => {}
+            (None, false) => WindowChange::Unchanged,
         }
     }
 
@@ -159,12 +174,20 @@ pub fn posterior(prior: f64, w_loc: f64, w_nominal: f64) -> DetectorOutput {
 }
 
 /// Bayesian detector for one (signal, window size) pair.
+///
+/// When the window is full of finite values it keeps each rank's share of both W1 sums; a new
+/// sample then re-evaluates only the ranks between the evicted and the inserted value's
+/// positions (the others kept their value and rank), about a third of the window on average,
+/// and re-sums the costs in the same order as a full evaluation: bit-identical results.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BayesianDetector {
     window: SortedWindow,
     min_valid: usize,
     loc_table: W1Table,
     nominal_table: W1Table,
+    loc_cost: Vec<f64>,
+    nominal_cost: Vec<f64>,
+    costs_valid: bool,
 }
 
 impl BayesianDetector {
@@ -176,6 +199,9 @@ impl BayesianDetector {
             min_valid: min_valid.clamp(1, d.max(1)),
             loc_table: W1Table::new(loc, d),
             nominal_table: W1Table::new(nominal, d),
+            loc_cost: alloc::vec![0.0; d.max(1)],
+            nominal_cost: alloc::vec![0.0; d.max(1)],
+            costs_valid: false,
         }
     }
 
@@ -191,7 +217,24 @@ impl BayesianDetector {
 
     /// Pushes one value of `E_k` and evaluates; `None` while the window has no output.
     pub fn step(&mut self, e: f64, loc: &Reference, nominal: &Reference) -> Option<DetectorOutput> {
-        self.window.push(e);
+        let change = self.window.push(e);
+        let sorted = self.window.sorted();
+        if sorted.len() == self.window_len() {
+            let (lo, hi) = match change {
+                WindowChange::Unchanged if self.costs_valid => (1, 0),
+                WindowChange::Range(lo, hi) if self.costs_valid => (lo, hi),
+                _ => (0, sorted.len() - 1),
+            };
+            if lo <= hi {
+                self.loc_table
+                    .fill_costs(loc, sorted, &mut self.loc_cost, lo, hi);
+                self.nominal_table
+                    .fill_costs(nominal, sorted, &mut self.nominal_cost, lo, hi);
+            }
+            self.costs_valid = true;
+        } else {
+            self.costs_valid = false;
+        }
         self.evaluate(loc, nominal)
     }
 
@@ -202,19 +245,30 @@ impl BayesianDetector {
             return None;
         }
         let prior = self.window.median_non_negative().clamp(0.0, 1.0);
-        let w_loc = self.loc_table.w1(loc, sorted);
-        let w_nominal = self.nominal_table.w1(nominal, sorted);
+        let (w_loc, w_nominal) = if self.costs_valid && sorted.len() == self.window_len() {
+            (
+                W1Table::sum_costs(&self.loc_cost),
+                W1Table::sum_costs(&self.nominal_cost),
+            )
+        } else {
+            (
+                self.loc_table.w1(loc, sorted),
+                self.nominal_table.w1(nominal, sorted),
+            )
+        };
         Some(posterior(prior, w_loc, w_nominal))
     }
 
     /// Replaces the window (snapshot restore; the caller checked its capacity).
     pub(crate) fn set_window(&mut self, w: SortedWindow) {
         self.window = w;
+        self.costs_valid = false;
     }
 
     /// Forgets the window.
     pub fn reset(&mut self) {
         self.window.reset();
+        self.costs_valid = false;
     }
 }
 
@@ -266,6 +320,36 @@ mod tests {
                 let mut want: Vec<f64> = xs[lo..=i].iter().copied().filter(|v| v.is_finite()).collect();
                 want.sort_by(f64::total_cmp);
                 prop_assert_eq!(w.sorted(), &want[..]);
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn incremental_costs_equal_full_evaluation(
+            xs in proptest::collection::vec(prop_oneof![8 => -1.0f64..1.0, 1 => Just(f64::NAN), 1 => Just(0.95)], 1..400),
+            d in 1usize..40,
+        ) {
+            let loc = Reference::uniform(0.9, 1.0).unwrap();
+            let nom = Reference::empirical(&[-0.3, 0.1, 0.2, 0.4, 0.45, 0.8], None).unwrap();
+            let mut det = BayesianDetector::new(d, 1, &loc, &nom);
+            for &x in &xs {
+                let got = det.step(x, &loc, &nom);
+                // Full, table-based evaluation of the same window, from scratch.
+                let fresh = det.window().sorted().to_vec();
+                let want = if det.window().is_full() && !fresh.is_empty() {
+                    let tl = W1Table::new(&loc, d);
+                    let tn = W1Table::new(&nom, d);
+                    Some((tl.w1(&loc, &fresh), tn.w1(&nom, &fresh)))
+                } else { None };
+                match (got, want) {
+                    (Some(o), Some((wl, wn))) => {
+                        prop_assert_eq!(o.w_loc.to_bits(), wl.to_bits());
+                        prop_assert_eq!(o.w_nominal.to_bits(), wn.to_bits());
+                    }
+                    (None, None) => {}
+                    (g, w) => prop_assert!(false, "{:?} vs {:?}", g, w),
+                }
             }
         }
     }

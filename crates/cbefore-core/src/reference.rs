@@ -473,6 +473,61 @@ impl W1Table {
         )
     }
 
+    /// Cost of rank `j` (0-based) holding `x` in a full window: its term of the W1 sum.
+    #[inline]
+    pub fn rank_cost(&self, reference: &Reference, j: usize, x: f64) -> f64 {
+        let nf = self.len() as f64;
+        self.cost(reference, j, x, 1.0 / nf, nf)
+    }
+
+    /// Writes the cost of every rank in `lo..=hi` of `sorted` (a full window) into `costs`.
+    pub fn fill_costs(
+        &self,
+        reference: &Reference,
+        sorted: &[f64],
+        costs: &mut [f64],
+        lo: usize,
+        hi: usize,
+    ) {
+        let n = self.len().min(sorted.len()).min(costs.len());
+        if lo > hi || hi >= n {
+            return;
+        }
+        let nf = self.len() as f64;
+        let inv_n = 1.0 / nf;
+        let bands = self.q[lo..=hi + 1].windows(2);
+        let items = costs[lo..=hi]
+            .iter_mut()
+            .zip(&sorted[lo..=hi])
+            .zip(&self.mass[lo..=hi]);
+        for (k, (((c, &x), &mass), band)) in items.zip(bands).enumerate() {
+            *c = if x <= band[0] {
+                mass - x * inv_n
+            } else if x >= band[1] {
+                x * inv_n - mass
+            } else {
+                self.inside_cost(reference, lo + k, x, inv_n, nf)
+            };
+        }
+    }
+
+    /// The W1 from per-rank costs, summed exactly as [`W1Table::w1`] sums them (so both give
+    /// the same bits): four interleaved accumulators, then `(a0 + a1) + (a2 + a3)`.
+    pub fn sum_costs(costs: &[f64]) -> f64 {
+        let mut acc = [0.0f64; 4];
+        let mut chunks = costs.chunks_exact(4);
+        for c in &mut chunks {
+            acc[0] += c[0];
+            acc[1] += c[1];
+            acc[2] += c[2];
+            acc[3] += c[3];
+        }
+        for &c in chunks.remainder() {
+            acc[0] += c;
+        }
+        ((acc[0] + acc[1]) + (acc[2] + acc[3])).max(0.0)
+    }
+
     /// Table for windows of `n >= 1` values.
     pub fn new(reference: &Reference, n: usize) -> Self {
         let n = n.max(1);

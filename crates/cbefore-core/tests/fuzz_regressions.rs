@@ -62,7 +62,10 @@ fn files(kind: &str, target: &str) -> Vec<PathBuf> {
 }
 
 fn is_open(p: &Path) -> bool {
-    p.file_name().unwrap().to_string_lossy().starts_with("open-")
+    p.file_name()
+        .unwrap()
+        .to_string_lossy()
+        .starts_with("open-")
 }
 
 fn replay(p: &Path, target: &str, strict: Strict) {
@@ -103,14 +106,21 @@ fn fuzz_regressions_and_seeds_pass() {
             n += 1;
         }
     }
-    assert!(n > 0, "no regression or seed inputs found under {}", fuzz_dir().display());
+    assert!(
+        n > 0,
+        "no regression or seed inputs found under {}",
+        fuzz_dir().display()
+    );
 }
 
 #[test]
 #[ignore = "open findings F1/F2 (docs/reliability.md): passes once restore_state is fixed"]
 fn open_findings_are_fixed() {
     for target in TARGETS {
-        for p in files("regressions", target).into_iter().filter(|p| is_open(p)) {
+        for p in files("regressions", target)
+            .into_iter()
+            .filter(|p| is_open(p))
+        {
             replay(&p, target, Strict::ALL);
         }
     }
