@@ -27,9 +27,9 @@
 )] // a harness: failing loudly is the point
 
 use cbefore_core::{
-    ActivityGateConfig, Axis, EwsSpec, Monitor, MonitorConfig, MonitorState, MotorLayout,
-    Profile, PushOutcome, Reference, ResampleMethod, ResamplerConfig, SignalReferences,
-    StepOutput, StreamMonitor,
+    ActivityGateConfig, Axis, EwsSpec, Monitor, MonitorConfig, MonitorState, MotorLayout, Profile,
+    PushOutcome, Reference, ResampleMethod, ResamplerConfig, SignalReferences, StepOutput,
+    StreamMonitor,
 };
 
 /// Counts allocations made so far (the caller's counting global allocator).
@@ -59,11 +59,16 @@ impl Strict {
         restore_semantics: false,
     };
 
-    /// `CBEFORE_FUZZ_STRICT=1` -> [`Strict::ALL`], else [`Strict::KNOWN_OPEN_RELAXED`].
+    /// `CBEFORE_FUZZ_STRICT`: `1`/`all` -> [`Strict::ALL`]; a comma list of `alloc`,
+    /// `semantics` -> those; unset -> [`Strict::KNOWN_OPEN_RELAXED`].
     pub fn from_env() -> Strict {
-        match std::env::var("CBEFORE_FUZZ_STRICT") {
-            Ok(v) if v == "1" => Strict::ALL,
-            _ => Strict::KNOWN_OPEN_RELAXED,
+        let v = std::env::var("CBEFORE_FUZZ_STRICT").unwrap_or_default();
+        if v == "1" || v == "all" {
+            return Strict::ALL;
+        }
+        Strict {
+            restore_alloc: v.split(',').any(|x| x == "alloc"),
+            restore_semantics: v.split(',').any(|x| x == "semantics"),
         }
     }
 }
@@ -260,10 +265,16 @@ impl OutputChecker {
         assert_eq!(o.new_detection.len(), d, "new_detection length");
         assert_eq!(o.active.len(), d, "active length");
         for &e in &o.ews {
-            assert!(e.is_nan() || (-1.0..=1.0).contains(&e), "AC1 {e} out of [-1, 1]");
+            assert!(
+                e.is_nan() || (-1.0..=1.0).contains(&e),
+                "AC1 {e} out of [-1, 1]"
+            );
         }
         for &p in o.posterior.iter().chain(&o.window_probability) {
-            assert!(p.is_nan() || (0.0..=1.0).contains(&p), "probability {p} out of [0, 1]");
+            assert!(
+                p.is_nan() || (0.0..=1.0).contains(&p),
+                "probability {p} out of [0, 1]"
+            );
         }
         if let Some(dt) = o.dt_loc_s {
             assert!(dt.is_finite() && dt >= 0.0, "dt_loc_s {dt} not finite >= 0");
@@ -275,7 +286,10 @@ impl OutputChecker {
                 );
             }
         }
-        assert!(!o.active[d - 1], "the largest window never has an active forecast");
+        assert!(
+            !o.active[d - 1],
+            "the largest window never has an active forecast"
+        );
         for w in 0..d {
             if o.new_detection[w] {
                 let p = o.window_probability[w];
@@ -284,17 +298,26 @@ impl OutputChecker {
                     assert!(p >= self.threshold, "new detection at p={p} < threshold");
                 }
                 if !o.loc_now && w + 1 < d {
-                    assert!(o.active[w], "a new small-window detection starts a forecast");
+                    assert!(
+                        o.active[w],
+                        "a new small-window detection starts a forecast"
+                    );
                 }
             }
         }
         let all_defined = o.posterior.iter().all(|p| !p.is_nan());
         match o.state {
             MonitorState::Inactive => {
-                assert!(o.detrended.iter().all(|v| v.is_nan()), "inactive: detrended NaN");
+                assert!(
+                    o.detrended.iter().all(|v| v.is_nan()),
+                    "inactive: detrended NaN"
+                );
                 assert!(o.ews.iter().all(|v| v.is_nan()), "inactive: ews NaN");
                 assert!(!all_defined || k * d == 0, "inactive: posteriors NaN");
-                assert!(o.posterior.iter().all(|v| v.is_nan()), "inactive: posteriors NaN");
+                assert!(
+                    o.posterior.iter().all(|v| v.is_nan()),
+                    "inactive: posteriors NaN"
+                );
                 assert!(o.window_probability.iter().all(|v| v.is_nan()));
                 assert!(!o.new_detection.iter().any(|&v| v) && !o.active.iter().any(|&v| v));
                 assert!(o.dt_loc_s.is_none() && !o.loc_now, "inactive: no warning");
@@ -315,7 +338,10 @@ impl OutputChecker {
                 assert!(all_defined, "nominal: every posterior defined");
             }
             MonitorState::Forecast => {
-                assert!(o.dt_loc_s.is_some() && !o.loc_now, "forecast: dt, not LOC now");
+                assert!(
+                    o.dt_loc_s.is_some() && !o.loc_now,
+                    "forecast: dt, not LOC now"
+                );
                 assert!(all_defined, "forecast: every posterior defined");
             }
             MonitorState::Loc => {
@@ -345,7 +371,11 @@ impl OutputChecker {
         }
         if let Some(t) = t {
             assert!(t.is_finite(), "grid time {t}");
-            assert!(t >= self.prev_t, "grid time went back: {} -> {t}", self.prev_t);
+            assert!(
+                t >= self.prev_t,
+                "grid time went back: {} -> {t}",
+                self.prev_t
+            );
             self.prev_t = t;
         }
         self.prev_sample = Some(o.sample);
@@ -384,7 +414,11 @@ fn stream_image(s: &StreamMonitor) -> Vec<u8> {
     let mut v = s.monitor().to_state_bytes().expect("monitor state");
     let r = s.resampler();
     v.extend(r.last_time().map_or(1u64, f64::to_bits).to_le_bytes());
-    v.extend(r.measured_rate_hz().map_or(1u64, f64::to_bits).to_le_bytes());
+    v.extend(
+        r.measured_rate_hz()
+            .map_or(1u64, f64::to_bits)
+            .to_le_bytes(),
+    );
     v.extend(postcard::to_allocvec(&(r.stats(), s.health())).expect("serialises"));
     v
 }
@@ -523,7 +557,10 @@ pub fn stream_push(data: &[u8], allocs: AllocCount) -> u64 {
                     assert!(expect_err, "push failed on a valid row (t {t})");
                     assert_eq!(emitted, 0);
                     if let Some(img) = snapshot {
-                        assert!(img == stream_image(&s), "an error changed the stream's state");
+                        assert!(
+                            img == stream_image(&s),
+                            "an error changed the stream's state"
+                        );
                     }
                 }
             }
@@ -544,8 +581,12 @@ pub fn base_profile(which: u8) -> Profile {
         s.ac1_window = 3 + s.ac1_window % 9;
     });
     c.detector_windows = vec![4, 8, 12];
-    let layout = MotorLayout::builtin(if which & 8 != 0 { "px4-hexax" } else { "betaflight-quadx" })
-        .unwrap();
+    let layout = MotorLayout::builtin(if which & 8 != 0 {
+        "px4-hexax"
+    } else {
+        "betaflight-quadx"
+    })
+    .unwrap();
     let refs = (0..c.signals.len())
         .map(|k| SignalReferences {
             loc: Reference::uniform(0.9, 1.0).unwrap(),
@@ -642,8 +683,17 @@ fn mutant(b: &mut Bytes<'_>, current: &serde_json::Value) -> serde_json::Value {
             }
             c
         }
-        _ => json!(["betaflight-quadx", "uniform", "empirical", "normal", "cw", "ccw", "u_q"]
-            [usize::from(b.u8()) % 7]),
+        _ => json!(
+            [
+                "betaflight-quadx",
+                "uniform",
+                "empirical",
+                "normal",
+                "cw",
+                "ccw",
+                "u_q"
+            ][usize::from(b.u8()) % 7]
+        ),
     }
 }
 
@@ -651,7 +701,11 @@ fn mutant(b: &mut Bytes<'_>, current: &serde_json::Value) -> serde_json::Value {
 pub fn monitor_footprint(p: &Profile) -> usize {
     let c = &p.config;
     let k = c.signals.len();
-    let sig: usize = c.signals.iter().map(|s| s.detrend_window + s.ac1_window).sum();
+    let sig: usize = c
+        .signals
+        .iter()
+        .map(|s| s.detrend_window + s.ac1_window)
+        .sum();
     let det: usize = c.detector_windows.iter().sum();
     sig + k * det * 8
 }
@@ -670,8 +724,7 @@ pub fn profile_json(data: &[u8]) -> bool {
         },
         _ => {
             let base = base_profile(b.u8());
-            let mut v: serde_json::Value =
-                serde_json::from_str(&base.to_json().unwrap()).unwrap();
+            let mut v: serde_json::Value = serde_json::from_str(&base.to_json().unwrap()).unwrap();
             let n_mut = 1 + b.u8() % 4;
             for _ in 0..n_mut {
                 let mut nodes = Vec::new();
@@ -786,12 +839,16 @@ pub fn restore_state(data: &[u8], allocs: AllocCount, strict: Strict) -> bool {
     }
     let before = format!("{m:?}");
     if m.restore_state(&bytes).is_err() {
-        assert!(before == format!("{m:?}"), "a rejected state changed the monitor");
+        assert!(
+            before == format!("{m:?}"),
+            "a rejected state changed the monitor"
+        );
         return false;
     }
     let again = m.to_state_bytes().expect("re-serialise");
     let mut m2 = a.clone();
-    m2.restore_state(&again).expect("a re-serialised accepted state is accepted");
+    m2.restore_state(&again)
+        .expect("a re-serialised accepted state is accepted");
     let mut chk = OutputChecker::new(m.config());
     chk.forget();
     chk.semantic = strict.restore_semantics;
@@ -808,7 +865,10 @@ pub fn restore_state(data: &[u8], allocs: AllocCount, strict: Strict) -> bool {
         }
         chk.check(None, o);
         let o2 = m2.step(&speeds, Some(true)).unwrap();
-        assert!(format!("{o:?}") == format!("{o2:?}"), "restored copies diverged");
+        assert!(
+            format!("{o:?}") == format!("{o2:?}"),
+            "restored copies diverged"
+        );
     }
     true
 }

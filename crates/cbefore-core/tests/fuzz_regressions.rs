@@ -125,3 +125,42 @@ fn open_findings_are_fixed() {
         }
     }
 }
+
+/// F3: `Profile::from_json` accepts a 5 kB profile whose monitor needs about 30 GB (32 signals
+/// x 16 detector windows of ~1,000,000 samples, each with a ring, a sorted window and two W1
+/// tables): every field is within its own limit, their product is not bounded. The profile
+/// fuzz target skips building such monitors (`checks::MAX_FOOTPRINT`). Passes once the
+/// profile (or `MonitorConfig::validate`) bounds the total window storage.
+#[test]
+#[ignore = "open finding F3 (docs/reliability.md): no bound on a profile's total window storage"]
+fn profile_with_huge_total_window_storage_is_rejected() {
+    use cbefore_core::{Axis, EwsSpec, MonitorConfig, MotorLayout, Profile, Reference};
+    let mut c = MonitorConfig::preset("cinego").unwrap();
+    c.signals = (0..32)
+        .map(|_| EwsSpec {
+            signal: Axis::Roll,
+            detrend_window: 1_000_000,
+            ac1_window: 1_000_000,
+        })
+        .collect();
+    c.detector_windows = (0..16).map(|i| 999_985 + i).collect();
+    let refs = (0..32)
+        .map(|_| cbefore_core::SignalReferences {
+            loc: Reference::uniform(0.9, 1.0).unwrap(),
+            nominal: Reference::normal(0.4, 0.2).unwrap(),
+        })
+        .collect();
+    let layout = MotorLayout::builtin("betaflight-quadx").unwrap();
+    let text = Profile::new("huge", c, layout, refs).unwrap().to_json().unwrap();
+    assert!(text.len() < 16 * 1024, "{} bytes", text.len());
+    let p = Profile::from_json(&text);
+    let footprint_gb = p
+        .as_ref()
+        .map(|p| checks::monitor_footprint(p) as f64 * 8.0 / 1e9)
+        .unwrap_or(0.0);
+    assert!(
+        p.is_err(),
+        "accepted a {}-byte profile needing ~{footprint_gb:.0} GB",
+        text.len()
+    );
+}
