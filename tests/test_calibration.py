@@ -131,6 +131,7 @@ def test_calibrate_cli_writes_a_profile_replay_accepts(tmp_path, flights):
     p = load_profile(out)
     assert p.signals == ["u_p/ma25/ac50", "u_q/ma25/ac50"]
     assert "2 nominal flight(s)" in p.provenance and "2 LOC flight(s)" in p.provenance
+    assert all(name in p.provenance for name in ("n0.csv", "n1.csv", "l0.csv", "l1.csv"))
     r = subprocess.run(
         [sys.executable, "-m", "cbefore", "replay", loc_paths[0], "--profile", str(out),
          "--layout", LAYOUT, "--json"],

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -127,6 +128,12 @@ class Calibration:
         return "\n".join(lines)
 
 
+def _flight_name(log: RotorSpeedLog) -> str:
+    """File name (plus ``#index`` for a file's later logs), as provenance records it."""
+    base = Path(log.path).name if not log.path.startswith("sim:") else log.path
+    return base if log.index == 0 else f"{base}#{log.index}"
+
+
 def _finite_rows(e: FloatArray) -> FloatArray:
     return e[np.isfinite(e)]
 
@@ -139,6 +146,10 @@ def calibrate(
     layout: str,
     rate_hz: float | None = None,
     signals: Sequence[str] | None = None,
+    detrend_window: int | None = None,
+    ac1_window: int | None = None,
+    detector_windows: Sequence[int] | None = None,
+    threshold: float | None = None,
     idle_speed: float | None = None,
     settle_time_s: float | None = None,
     max_atoms: int = 1000,
@@ -150,8 +161,17 @@ def calibrate(
     """Builds a profile whose references come from ``nominal`` (and ``loc``) flights.
 
     ``loc_window_s`` (default: the largest detector window's duration) is how far before the
-    LOC label the data-driven LOC reference reaches.
+    LOC label the data-driven LOC reference reaches. ``detrend_window``, ``ac1_window``,
+    ``detector_windows`` and ``threshold`` override the preset (samples at the profile's rate).
+    The profile's provenance names every flight used, so an evaluation can check that none of
+    its flights was seen in calibration.
     """
+    overrides: dict[str, object] = {
+        "detrend_window": detrend_window,
+        "ac1_window": ac1_window,
+        "detector_windows": list(detector_windows) if detector_windows is not None else None,
+        "threshold": threshold,
+    }
     if not nominal:
         raise ConfigError("calibration needs at least one nominal flight")
     base = builtin_profile(
@@ -168,6 +188,7 @@ def calibrate(
         signals=sig_list,
         idle_speed=idle_speed,
         settle_time_s=settle_time_s,
+        **overrides,  # type: ignore[arg-type]
     )
     labels_k = [s for s, _, _ in shaped.ews_specs]
     rate = shaped.sample_rate_hz
@@ -179,7 +200,7 @@ def calibrate(
     used_nom: list[str] = []
     skipped: list[str] = []
     for log in nominal:
-        name_i = f"{log.path}#{log.index}"
+        name_i = _flight_name(log)
         if progress:
             progress(f"nominal {name_i}")
         tr = ews_trace(log, shaped, method=method)
@@ -190,7 +211,7 @@ def calibrate(
     loc_vals: list[list[FloatArray]] = [[] for _ in labels_k]
     used_loc: list[str] = []
     for log in loc:
-        name_i = f"{log.path}#{log.index}"
+        name_i = _flight_name(log)
         lab = labels_for(log)
         if lab.loc_time_s is None:
             raise LogReadError(log.path, "given as a LOC flight but has no LOC label")
@@ -221,6 +242,9 @@ def calibrate(
             if used_loc
             else "; LOC reference assumed U[0.9, 1.0]"
         )
+        + "; nominal flights: "
+        + ", ".join(used_nom)
+        + ("; LOC flights: " + ", ".join(used_loc) if used_loc else "")
     )
     profile = Profile.from_preset(
         preset,
@@ -232,6 +256,7 @@ def calibrate(
         idle_speed=idle_speed,
         settle_time_s=settle_time_s,
         max_atoms=max_atoms,
+        **overrides,  # type: ignore[arg-type]
         name=name or f"{preset} calibrated ({'data-driven' if loc_cat else 'assumed'} LOC)",
         provenance=provenance,
     )
