@@ -242,13 +242,6 @@ def test_unmutated_sources_read(sources: dict[str, tuple[str, bytes]]) -> None:
             assert logs, f"{name}: expected rows"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="blackbox reader: a truncated .bbl (half of btfl_003, 7,000+ complete frames) "
-    "raises LogReadError 'corrupt or unsupported blackbox file: TypeError: unsupported "
-    "operand type(s) for &: NoneType and int' instead of returning the complete frames "
-    "(tlogs stop at a truncated last frame; a crash log is often cut short)",
-)
 def test_truncated_blackbox_keeps_complete_frames() -> None:
     src = REAL / "betaflight-4.5.1-btfl_003.bbl"
     if not src.is_file():
@@ -260,12 +253,6 @@ def test_truncated_blackbox_keeps_complete_frames() -> None:
     assert logs and logs[0].n_samples > 1000
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ULog reader leaks its file handle on corrupt input: pyulog's ULog(str(path)) opens "
-    "the file itself and does not close it when parsing raises (ResourceWarning: unclosed "
-    "file); passing an open file object (with p.open('rb') as fh: ULog(fh, ...)) fixes it",
-)
 def test_corrupt_ulog_closes_its_file() -> None:
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "bad.ulg"

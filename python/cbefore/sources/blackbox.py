@@ -88,7 +88,16 @@ def _read_one(p: Path, parser: Any, index: int) -> RotorSpeedLog | None:
     t_list: list[float] = []
     rows: list[list[float]] = []
     fm: list[float] = []
-    for fr in parser.frames():
+    frames = iter(parser.frames())
+    truncated: str | None = None
+    while True:
+        try:
+            fr = next(frames)
+        except StopIteration:
+            break
+        except Exception as e:  # orangebox fails in many ways on a cut-off last frame
+            truncated = f"{type(e).__name__}: {e}"
+            break
         d = fr.data
         if len(d) <= max([*cols, ti]):
             continue
@@ -121,6 +130,9 @@ def _read_one(p: Path, parser: Any, index: int) -> RotorSpeedLog | None:
         "looptime_us": headers.get("looptime"),
         "log_count": int(parser.reader.log_count),
         "log_index_1based": index + 1,
+        # Set when the log ends in a cut-off frame (a crash log is often cut short): the
+        # complete frames before it are kept.
+        "truncated": truncated,
     }
     return RotorSpeedLog(
         path=str(p),

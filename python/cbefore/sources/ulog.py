@@ -42,9 +42,10 @@ def read_ulog(path: str | Path) -> list[RotorSpeedLog]:
             raise LogReadError(p, "not a ULog file (bad magic)")
     from pyulog import ULog
 
-    with warnings.catch_warnings():
+    # An open file object, so the file is closed even when pyulog raises mid-parse.
+    with warnings.catch_warnings(), p.open("rb") as fh:
         warnings.simplefilter("ignore", DeprecationWarning)
-        ulog = ULog(str(p), ["esc_status", "vehicle_attitude", "vehicle_status"])
+        ulog = ULog(fh, ["esc_status", "vehicle_attitude", "vehicle_status"])
     topics: dict[str, Any] = {}
     for d in ulog.data_list:
         if d.multi_id == 0 or d.name not in topics:
