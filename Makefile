@@ -27,10 +27,15 @@ lint: ## rustfmt, clippy, ruff, mypy, stub check
 	$(PY) -m mypy
 	$(PY) -m mypy.stubtest cbefore._core --allowlist .ci/stubtest-allowlist.txt
 
-bench: ## criterion benchmarks of the core and the Python benchmark
+bench: ## criterion benches of the core, Python vs plain numpy, replay speed, daemon latency
 	cargo bench -p cbefore-core --bench monitor
 	$(PY) benches/bench_python.py
+	$(PY) benches/bench_replay.py --minutes 2
+	$(PY) benches/bench_latency.py --flights 2
+
+reference-result: ## regenerate docs/results (simulated data set, calibration, evaluation; minutes)
+	$(PY) benches/reference_result.py --jobs 2
 
 ci: install lint test ## what CI runs
 
-.PHONY: help install test-py test-rust test lint bench ci
+.PHONY: help install test-py test-rust test lint bench reference-result ci
