@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 from cbefore.errors import LogReadError
 from cbefore.sim import simulate
 from cbefore.sim.writers import write_flight
-from cbefore.sources import FORMATS, RotorSpeedLog, detect_format, read_log
+from cbefore.sources import FORMATS, RotorSpeedLog, read_log
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 REAL = DATA / "real"
@@ -153,32 +153,18 @@ def check_log(lg: RotorSpeedLog, index: int) -> None:
     lg.to_log_time(float(t[0]))
 
 
-def _reader_of(p: Path, fmt: str | None) -> str | None:
-    if fmt is not None:
-        return fmt
-    try:
-        return detect_format(p)
-    except LogReadError:
-        return None
-
-
 def read_mutant(data: bytes, ext: str, fmt: str | None) -> list[RotorSpeedLog] | None:
     """Writes ``data`` to a temporary file and reads it; None when LogReadError (allowed)."""
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / f"mutant{ext}"
         p.write_bytes(data)
-        with warnings.catch_warnings():
-            if _reader_of(p, fmt) == "ulog":
-                # Known: the ULog reader leaks its file handle on corrupt input (pyulog opens
-                # the path itself); test_corrupt_ulog_closes_its_file (xfail) covers it.
-                warnings.simplefilter("ignore", ResourceWarning)
-            try:
-                logs = read_log(p, fmt)
-            except LogReadError as e:
-                assert str(p) in str(e) or e.path == "-"
-                logs = None
-            # Anything else escaping (IndexError, struct.error, ValueError, ...) fails the test.
-            gc.collect()  # unclosed files warn here, inside the filter
+        try:
+            logs = read_log(p, fmt)
+        except LogReadError as e:
+            assert str(p) in str(e) or e.path == "-"
+            logs = None
+        # Anything else escaping (IndexError, struct.error, ValueError, ...) fails the test.
+        gc.collect()  # an unclosed file warns now (ResourceWarning is an error under pytest)
         if logs is None:
             return None
     assert isinstance(logs, list)

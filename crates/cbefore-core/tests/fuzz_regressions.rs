@@ -10,28 +10,38 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // a harness
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 #[path = "../../../fuzz/src/checks.rs"]
 mod checks;
 
+use cbefore_core::Profile;
 use checks::Strict;
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Per thread, so tests running in parallel do not see each other's allocations. A const
+    // Cell has no lazy initialisation and no destructor: safe to touch inside the allocator.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: delegates every call to System unchanged; only counts them.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -40,7 +50,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn allocs() -> usize {
-    ALLOCS.load(Ordering::Relaxed)
+    ALLOCS.with(Cell::get)
 }
 
 fn fuzz_dir() -> PathBuf {
@@ -87,8 +97,6 @@ fn replay(p: &Path, target: &str, strict: Strict) {
 
 const TARGETS: [&str; 3] = ["stream_push", "profile_json", "restore_state"];
 
-// One test for everything that counts allocations: the counter is global and the harness runs
-// tests on parallel threads.
 #[test]
 fn fuzz_regressions_and_seeds_pass() {
     let mut n = 0;
@@ -126,41 +134,40 @@ fn open_findings_are_fixed() {
     }
 }
 
-/// F3: `Profile::from_json` accepts a 5 kB profile whose monitor needs about 30 GB (32 signals
-/// x 16 detector windows of ~1,000,000 samples, each with a ring, a sorted window and two W1
-/// tables): every field is within its own limit, their product is not bounded. The profile
-/// fuzz target skips building such monitors (`checks::MAX_FOOTPRINT`). Passes once the
-/// profile (or `MonitorConfig::validate`) bounds the total window storage.
+/// F3: `Profile::from_json` accepted a 12 kB profile whose monitor needs about 33 GB (32
+/// signals x 16 detector windows of ~1,000,000 samples, each with a ring, a sorted window and
+/// two W1 tables): every field was within its own limit, their product was not bounded. The
+/// profile fuzz target skips building such monitors (`checks::MAX_FOOTPRINT`). The document is
+/// written as JSON directly (not through `Profile::new`), so the test states the property
+/// whatever the limits are: an accepted profile must be buildable in bounded memory.
 #[test]
 #[ignore = "open finding F3 (docs/reliability.md): no bound on a profile's total window storage"]
 fn profile_with_huge_total_window_storage_is_rejected() {
-    use cbefore_core::{Axis, EwsSpec, MonitorConfig, MotorLayout, Profile, Reference};
-    let mut c = MonitorConfig::preset("cinego").unwrap();
-    c.signals = (0..32)
-        .map(|_| EwsSpec {
-            signal: Axis::Roll,
-            detrend_window: 1_000_000,
-            ac1_window: 1_000_000,
-        })
-        .collect();
-    c.detector_windows = (0..16).map(|i| 999_985 + i).collect();
-    let refs = (0..32)
-        .map(|_| cbefore_core::SignalReferences {
-            loc: Reference::uniform(0.9, 1.0).unwrap(),
-            nominal: Reference::normal(0.4, 0.2).unwrap(),
-        })
-        .collect();
-    let layout = MotorLayout::builtin("betaflight-quadx").unwrap();
-    let text = Profile::new("huge", c, layout, refs).unwrap().to_json().unwrap();
-    assert!(text.len() < 16 * 1024, "{} bytes", text.len());
-    let p = Profile::from_json(&text);
-    let footprint_gb = p
-        .as_ref()
-        .map(|p| checks::monitor_footprint(p) as f64 * 8.0 / 1e9)
-        .unwrap_or(0.0);
-    assert!(
-        p.is_err(),
-        "accepted a {}-byte profile needing ~{footprint_gb:.0} GB",
-        text.len()
+    use serde_json::{json, Value};
+    let base = checks::base_profile(0);
+    let mut v: Value = serde_json::from_str(&base.to_json().unwrap()).unwrap();
+    let sig = json!({"signal": v["config"]["signals"][0]["signal"].clone(),
+                     "detrend_window": 1_000_000, "ac1_window": 1_000_000});
+    let label = format!(
+        "{}/ma1000000/ac1000000",
+        base.config.signals[0].signal.name()
     );
+    let mut refs = v["references"][0].clone();
+    refs["signal"] = json!(label);
+    v["config"]["signals"] = Value::Array(vec![sig; 32]);
+    v["config"]["detector_windows"] = json!((0..16).map(|i| 999_985 + i).collect::<Vec<u64>>());
+    v["references"] = Value::Array(vec![refs; 32]);
+    let text = serde_json::to_string_pretty(&v).unwrap();
+    assert!(text.len() < 64 * 1024, "{} bytes", text.len());
+    match Profile::from_json(&text) {
+        Err(_) => {}
+        Ok(p) => {
+            let gb = checks::monitor_footprint(&p) as f64 * 8.0 / 1e9;
+            assert!(
+                checks::monitor_footprint(&p) <= 100_000_000,
+                "accepted a {}-byte profile needing ~{gb:.0} GB",
+                text.len()
+            );
+        }
+    }
 }
