@@ -153,15 +153,33 @@ impl Cascade {
         out
     }
 
-    /// True when the state has the shape of a cascade over `windows` (for restored snapshots).
-    pub fn is_consistent_with(&self, windows: &[usize]) -> bool {
+    /// True when the state is one a cascade over `windows` with `threshold` can reach before
+    /// sample `next_sample` (for restored snapshots): sizes, threshold, and every active
+    /// forecast's deadline `= detection + (D_d - D_w)` with the detection in the past.
+    pub fn is_consistent_with(&self, windows: &[usize], threshold: f64, next_sample: u64) -> bool {
         let d = windows.len();
-        self.windows == windows
+        if !(self.windows == windows
+            && self.threshold.to_bits() == threshold.to_bits()
             && self.deadline.len() == d - 1
             && self.detected_at.len() == d - 1
             && self.out.new_detection.len() == d
             && self.out.active.len() == d
-            && self.out.alpha.len() == d - 1
+            && self.out.alpha.len() == d - 1)
+        {
+            return false;
+        }
+        let big = windows[d - 1] as u64;
+        (0..d - 1).all(|w| {
+            !self.out.active[w]
+                || (self.detected_at[w] < next_sample
+                    && Some(self.deadline[w])
+                        == self.detected_at[w].checked_add(big - windows[w] as u64))
+        }) && !self.out.active[d - 1]
+            && self.out.alpha.iter().all(|a| (0.0..=1.0).contains(a))
+            && self
+                .out
+                .dt_loc_samples
+                .is_none_or(|v| v.is_finite() && v >= 0.0 && v <= (big - windows[0] as u64) as f64)
     }
 
     /// Clears all forecasts.

@@ -12,6 +12,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{invalid, Error, Result};
 use crate::layout::Axis;
 
+/// Largest window of any kind, samples (200 s at 500 Hz).
+pub const MAX_WINDOW: usize = 100_000;
+/// Largest total detector storage, `K * sum(D)` samples (bounds memory at ~100 MB).
+pub const MAX_DETECTOR_SAMPLES: usize = 2_000_000;
+
 /// Names accepted by [`MonitorConfig::preset`].
 pub const PRESETS: &[&str] = &["cinego", "datacan75", "damselfly"];
 
@@ -151,18 +156,18 @@ impl MonitorConfig {
             return Err(invalid("signals", self.signals.len(), "1..=32 signals"));
         }
         for (k, s) in self.signals.iter().enumerate() {
-            if s.detrend_window == 0 || s.detrend_window > 1_000_000 {
+            if s.detrend_window == 0 || s.detrend_window > MAX_WINDOW {
                 return Err(invalid(
                     &alloc::format!("signals[{k}].detrend_window"),
                     s.detrend_window,
-                    "1..=1000000 samples",
+                    "1..=100000 samples",
                 ));
             }
-            if s.ac1_window < 3 || s.ac1_window > 1_000_000 {
+            if s.ac1_window < 3 || s.ac1_window > MAX_WINDOW {
                 return Err(invalid(
                     &alloc::format!("signals[{k}].ac1_window"),
                     s.ac1_window,
-                    "3..=1000000 samples",
+                    "3..=100000 samples",
                 ));
             }
         }
@@ -174,11 +179,19 @@ impl MonitorConfig {
                 "2..=16 window sizes",
             ));
         }
-        if w[0] == 0 || w.windows(2).any(|p| p[0] >= p[1]) || w[w.len() - 1] > 1_000_000 {
+        if w[0] == 0 || w.windows(2).any(|p| p[0] >= p[1]) || w[w.len() - 1] > MAX_WINDOW {
             return Err(invalid(
                 "detector_windows",
                 alloc::format!("{w:?}"),
-                "strictly increasing sizes in 1..=1000000 samples",
+                "strictly increasing sizes in 1..=100000 samples",
+            ));
+        }
+        let storage = self.signals.len().saturating_mul(w.iter().sum::<usize>());
+        if storage > MAX_DETECTOR_SAMPLES {
+            return Err(invalid(
+                "detector_windows",
+                alloc::format!("{w:?} x {} signals = {storage} samples", self.signals.len()),
+                "signals x sum(detector_windows) <= 2000000",
             ));
         }
         if !(0.0..=1.0).contains(&self.threshold) {

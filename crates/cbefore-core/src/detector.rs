@@ -260,7 +260,13 @@ impl BayesianDetector {
     }
 
     /// Replaces the window (snapshot restore; the caller checked its capacity).
-    pub(crate) fn set_window(&mut self, w: SortedWindow) {
+    pub(crate) fn set_window(&mut self, mut w: SortedWindow) {
+        // A deserialised Vec has just its length as capacity: restore the full capacity now so
+        // that stepping never allocates.
+        let cap = w.capacity();
+        if w.sorted.capacity() < cap {
+            w.sorted.reserve_exact(cap - w.sorted.len());
+        }
         self.window = w;
         self.costs_valid = false;
     }

@@ -51,6 +51,12 @@ impl ActivityGate {
         &self.config
     }
 
+    /// True when the state is reachable with this config at `rate_hz` (restored snapshots).
+    pub fn is_consistent_with(&self, rate_hz: f64) -> bool {
+        self.settle_samples == libm::round(self.config.settle_time_s * rate_hz) as u64
+            && (self.active || self.held_for <= self.settle_samples)
+    }
+
     /// True while active.
     pub fn is_active(&self) -> bool {
         self.active

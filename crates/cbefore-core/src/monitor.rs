@@ -428,10 +428,11 @@ impl Monitor {
                 return bad("a detector window");
             }
         }
-        if !snap
-            .cascade
-            .is_consistent_with(&self.config.detector_windows)
-        {
+        if !snap.cascade.is_consistent_with(
+            &self.config.detector_windows,
+            self.config.threshold,
+            snap.next_sample,
+        ) {
             return bad("the cascade");
         }
         let o = &snap.out;

@@ -122,7 +122,6 @@ fn fuzz_regressions_and_seeds_pass() {
 }
 
 #[test]
-#[ignore = "open findings F1/F2 (docs/reliability.md): passes once restore_state is fixed"]
 fn open_findings_are_fixed() {
     for target in TARGETS {
         for p in files("regressions", target)
@@ -134,14 +133,14 @@ fn open_findings_are_fixed() {
     }
 }
 
-/// F3: `Profile::from_json` accepted a 12 kB profile whose monitor needs about 33 GB (32
+/// F3 (fixed by `MAX_WINDOW` / `MAX_DETECTOR_SAMPLES` in `MonitorConfig::validate`):
+/// `Profile::from_json` accepted a 12 kB profile whose monitor needs about 33 GB (32
 /// signals x 16 detector windows of ~1,000,000 samples, each with a ring, a sorted window and
 /// two W1 tables): every field was within its own limit, their product was not bounded. The
 /// profile fuzz target skips building such monitors (`checks::MAX_FOOTPRINT`). The document is
 /// written as JSON directly (not through `Profile::new`), so the test states the property
 /// whatever the limits are: an accepted profile must be buildable in bounded memory.
 #[test]
-#[ignore = "open finding F3 (docs/reliability.md): no bound on a profile's total window storage"]
 fn profile_with_huge_total_window_storage_is_rejected() {
     use serde_json::{json, Value};
     let base = checks::base_profile(0);
