@@ -10,13 +10,20 @@ distribution U[0.9, 1.0]. It is a starting point, weaker than a calibrated profi
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
-from cbefore._core import Profile, Reference
-from cbefore.errors import ProfileError
+from cbefore._core import BUILTIN_LAYOUTS, Profile, Reference
+from cbefore.errors import ConfigError, ProfileError
 
-__all__ = ["ASSUMED_NOMINAL", "builtin_profile", "load_profile", "save_profile"]
+__all__ = [
+    "ASSUMED_NOMINAL",
+    "builtin_profile",
+    "load_profile",
+    "profile_from_cli",
+    "save_profile",
+]
 
 #: (median, p95) of AC1 per signal measured on real Betaflight 4.5.1 flights
 #: (../shared/docs/real-log-statistics.md), by detrend window class.
@@ -106,3 +113,45 @@ def save_profile(profile: Profile, path: str | os.PathLike[str]) -> None:
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(profile.to_json() + "\n", encoding="utf-8")
     os.replace(tmp, p)
+
+
+def profile_from_cli(
+    *,
+    profile: str | None,
+    preset: str | None,
+    layout: str | None,
+    rate: str | float | None,
+    idle_rpm: float | None,
+) -> Profile:
+    """The profile the CLI options name (shared by ``replay`` and ``monitor``).
+
+    ``--profile FILE`` loads a profile (``--rate``/``--idle-rpm`` do not apply; ``--layout``
+    must match it); ``--preset NAME`` needs ``--layout`` and builds :func:`builtin_profile`,
+    rescaled to ``--rate`` Hz when given (``None`` or ``"auto"``: the preset's 500 Hz).
+    """
+    rate_given = rate is not None and rate != "auto"
+    if profile:
+        if rate_given or idle_rpm is not None:
+            raise ConfigError("--rate and --idle-rpm apply to --preset, not to --profile")
+        prof = load_profile(profile)
+        if layout and layout != prof.layout.name:
+            raise ConfigError(
+                f"--layout {layout} differs from the profile's layout {prof.layout.name}"
+            )
+        return prof
+    if not preset:
+        raise ConfigError("give --preset NAME or --profile FILE")
+    if not layout:
+        raise ConfigError(
+            "--layout is required with --preset (ESC numbering differs between autopilots); "
+            f"built-in: {', '.join(BUILTIN_LAYOUTS)}"
+        )
+    rate_hz: float | None = None
+    if rate_given:
+        try:
+            rate_hz = float(rate)  # type: ignore[arg-type]
+        except ValueError as e:
+            raise ConfigError(f"--rate must be a number of Hz or 'auto', got {rate!r}") from e
+        if not math.isfinite(rate_hz) or rate_hz <= 0:
+            raise ConfigError(f"--rate must be positive, got {rate!r}")
+    return builtin_profile(preset, layout=layout, rate_hz=rate_hz, idle_speed=idle_rpm)

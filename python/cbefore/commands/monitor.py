@@ -28,7 +28,6 @@ log and exit 0. See docs/deployment.md.
 from __future__ import annotations
 
 import argparse
-import math
 import re
 from pathlib import Path
 from typing import Any
@@ -38,7 +37,7 @@ from cbefore.daemon.core import DaemonConfig
 from cbefore.daemon.link import DEFAULT_CONNECT, parse_connect
 from cbefore.daemon.runner import RunnerOptions, run_daemon
 from cbefore.errors import ConfigError
-from cbefore.profiles import builtin_profile, load_profile
+from cbefore.profiles import profile_from_cli
 
 __all__ = ["build_options", "load_signing_key", "register", "run"]
 
@@ -127,31 +126,13 @@ def register(subparsers: Any) -> None:
 
 
 def _profile(args: argparse.Namespace) -> cbefore.Profile:
-    if args.profile:
-        if args.rate is not None or args.idle_rpm is not None:
-            raise ConfigError("--rate and --idle-rpm apply to --preset, not to --profile")
-        prof = load_profile(args.profile)
-        if args.layout and args.layout != prof.layout.name:
-            raise ConfigError(
-                f"--layout {args.layout} differs from the profile's layout {prof.layout.name}"
-            )
-        return prof
-    if not args.preset:
-        raise ConfigError("give --preset NAME or --profile FILE")
-    if not args.layout:
-        raise ConfigError(
-            "--layout is required with --preset (ESC numbering differs between autopilots); "
-            f"built-in: {', '.join(cbefore.BUILTIN_LAYOUTS)}"
-        )
-    rate: float | None = None
-    if args.rate is not None:
-        try:
-            rate = float(args.rate)
-        except ValueError as e:
-            raise ConfigError(f"--rate must be a number of Hz, got {args.rate!r}") from e
-        if not math.isfinite(rate) or rate <= 0:
-            raise ConfigError(f"--rate must be positive, got {args.rate!r}")
-    return builtin_profile(args.preset, layout=args.layout, rate_hz=rate, idle_speed=args.idle_rpm)
+    return profile_from_cli(
+        profile=args.profile,
+        preset=args.preset,
+        layout=args.layout,
+        rate=args.rate,
+        idle_rpm=args.idle_rpm,
+    )
 
 
 _HEX64 = re.compile(r"^[0-9a-fA-F]{64}$")

@@ -27,8 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 import cbefore
-from cbefore.errors import ConfigError, InputError, TelemetryTooSlowError
-from cbefore.profiles import builtin_profile, load_profile
+from cbefore.errors import InputError, TelemetryTooSlowError
+from cbefore.profiles import profile_from_cli
 from cbefore.sources import RotorSpeedLog, read_log
 
 __all__ = ["CHUNK_ROWS", "register", "replay_log", "run"]
@@ -86,31 +86,13 @@ def register(subparsers: Any) -> None:
 
 
 def _profile(args: argparse.Namespace) -> cbefore.Profile:
-    if args.profile:
-        if args.rate != "auto" or args.idle_rpm is not None:
-            raise ConfigError("--rate and --idle-rpm apply to --preset, not to --profile")
-        prof = load_profile(args.profile)
-        if args.layout and args.layout != prof.layout.name:
-            raise ConfigError(
-                f"--layout {args.layout} differs from the profile's layout {prof.layout.name}"
-            )
-        return prof
-    if not args.preset:
-        raise ConfigError("give --preset NAME or --profile FILE")
-    if not args.layout:
-        raise ConfigError(
-            "--layout is required with --preset (ESC numbering differs between autopilots); "
-            f"built-in: {', '.join(cbefore.BUILTIN_LAYOUTS)}"
-        )
-    rate: float | None = None
-    if args.rate != "auto":
-        try:
-            rate = float(args.rate)
-        except ValueError as e:
-            raise ConfigError(f"--rate must be a number of Hz or 'auto', got {args.rate!r}") from e
-        if not math.isfinite(rate) or rate <= 0:
-            raise ConfigError(f"--rate must be positive, got {args.rate!r}")
-    return builtin_profile(args.preset, layout=args.layout, rate_hz=rate, idle_speed=args.idle_rpm)
+    return profile_from_cli(
+        profile=args.profile,
+        preset=args.preset,
+        layout=args.layout,
+        rate=args.rate,
+        idle_rpm=args.idle_rpm,
+    )
 
 
 def _finite_or_none(x: float) -> float | None:
