@@ -1,0 +1,406 @@
+"""Fault injection on the live path: fake autopilot -> impairing UDP proxy -> real daemon.
+
+Each case runs ``python -m cbefore monitor`` as a subprocess and streams, over UDP on
+127.0.0.1 through :class:`fault_proxy.FaultProxy`, a nominal simulated flight followed by a
+yaw-LOC flight (manoeuvre at 8 s), separated by a 0.3 s silence so the monitor's windows restart
+between the two (chained without it, the jump between two flights is itself an alarm). The
+fault is applied during the nominal flight and during the LOC flight *before* the manoeuvre
+only. Every case checks that
+
+* the daemon keeps running, exits 0 on SIGTERM and its event log lost no line (every line is
+  strict JSON ending in a newline, ``start`` first, ``summary`` last, every state event's
+  ``prev`` is the state before it, and the number of state lines equals the daemon's own
+  ``state_changes`` counter);
+* no forecast/LOC alert happens during the nominal flight nor before the manoeuvre;
+* the LOC flight is warned (forecast) before its LOC label, and the state just before that
+  warning is ``nominal`` (the stream had recovered);
+* gaps and rate drops are reported degraded (reason ``gap`` / ``too_slow``), with the latency
+  measured on the daemon's own clock (``mono`` of the degraded line minus the local arrival of
+  the last sample before the fault) or on the sender's clock (rate drop, see below).
+
+Streaming is accelerated (sender timestamps advance at flight time, packets go out ``SPEED``
+times faster); the daemon's gap timer maps local time onto the sender clock
+(:class:`cbefore.daemon.SenderTimer`: last sender stamp + local time elapsed), so an accelerated
+gap of G flight-seconds is G/SPEED seconds of local silence, which the timer reports after ~50 ms
+of local silence when it is longer than that, and the first packet after it reports otherwise.
+The real-time case (speed 1) runs 0.1 s and 1 s gaps where both clocks agree.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import cbefore
+from cbefore.profiles import save_profile
+from cbefore.sim import Flight, simulate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from fake_autopilot import FakeAutopilot, free_udp_port
+from fault_proxy import Fault, FaultProxy, Window
+from test_daemon import LATE_MANOEUVRE, Daemon, _calibrated, wait_for
+
+SPEED = 6.0
+NOMINAL_SEED = 0  # no forecast on the clean stream with the u_p/u_q profile (checked below)
+SECOND_NOMINAL_SEED = 4  # idem, for the 10 s gap chain
+INTRUDER_SEED = 5  # warns offline: if the daemon mixed it in, it would alert
+MANOEUVRE_S = float(LATE_MANOEUVRE["manoeuvre_start_s"])
+SEPARATOR_S = 0.3
+RESULTS: dict[str, dict[str, Any]] = {}
+
+
+# ----------------------------------------------------------------------------- flights
+def _nominal(seed: int = NOMINAL_SEED) -> Flight:
+    return simulate("nominal", "cinego", seed)
+
+
+def _loc() -> Flight:
+    return simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+
+
+def _starts(flights: list[Flight]) -> list[float]:
+    """Flight-clock start of each flight as the fake autopilot chains them."""
+    out, base = [], 0.0
+    for f in flights:
+        out.append(base)
+        base += float(f.t_s[-1]) + 1.0 / float(f.rate_hz)
+    return out
+
+
+@dataclass
+class Case:
+    """``faults``: (flight index, t0, t1 relative to that flight's start, fault)."""
+
+    name: str
+    faults: list[tuple[int, float, float, Fault]] = field(default_factory=list)
+    degraded: str | None = None  # reason expected in every fault window
+    speed: float = SPEED
+    long_chain: bool = False  # nominal, nominal, LOC (the 10 s gap)
+    mode: str = "proxy"  # proxy | restart | foreign
+
+    def flights(self) -> list[Flight]:
+        if self.long_chain:
+            return [_nominal(), _nominal(SECOND_NOMINAL_SEED), _loc()]
+        return [_nominal(), _loc()]
+
+    def windows(self, flights: list[Flight]) -> list[Window]:
+        starts = _starts(flights)
+        out = [Window(s - SEPARATOR_S, s, Fault("gap")) for s in starts[1:]]
+        out += [Window(starts[i] + a, starts[i] + b, f) for i, a, b, f in self.faults]
+        return out
+
+
+def _both(fault: Fault, nominal: tuple[float, float] = (2.0, 9.0)) -> list[Any]:
+    """The fault during the nominal flight and before the LOC flight's manoeuvre."""
+    return [(0, *nominal, fault), (1, 2.0, 4.5, fault)]
+
+
+def _gap(nom_at: float, loc_at: float, g: float) -> list[Any]:
+    return [(0, nom_at, nom_at + g, Fault("gap")), (1, loc_at, loc_at + g, Fault("gap"))]
+
+
+CASES = [
+    Case("drop 0%", _both(Fault("drop", p=0.0))),
+    Case("drop 10%", _both(Fault("drop", p=0.1))),
+    Case("drop 30%", _both(Fault("drop", p=0.3)), degraded="too_slow"),
+    Case("drop 50%", _both(Fault("drop", p=0.5)), degraded="too_slow"),
+    Case("duplicate 20%", _both(Fault("dup", p=0.2))),
+    Case("reorder 20%", _both(Fault("reorder", p=0.2))),
+    Case("corrupt 5%", _both(Fault("corrupt", p=0.05))),
+    Case("delay 20-50 ms", _both(Fault("delay", lo=0.02, hi=0.05))),
+    Case("gap 0.1 s accel", _gap(4.0, 3.0, 0.1), degraded="gap"),
+    Case("gap 1 s accel", _gap(4.0, 3.0, 1.0), degraded="gap"),
+    Case(
+        "gap 10 s accel",
+        [(1, -10.0, 0.0, Fault("gap")), (2, -7.0, 3.0, Fault("gap"))],
+        degraded="gap",
+        long_chain=True,
+    ),
+    Case(
+        "gaps 0.1 s + 1 s real time",
+        [*_gap(3.0, 2.5, 0.1), *_gap(6.0, 4.0, 1.0)],
+        degraded="gap",
+        speed=1.0,
+    ),
+    Case("rate 500->200->500 Hz", _both(Fault("rate", keep=(2, 5)), (3.0, 6.0)), "too_slow"),
+    Case("autopilot restart", mode="restart", degraded="gap"),
+    Case("foreign system id 7", mode="foreign"),
+]
+SLOW = {"gaps 0.1 s + 1 s real time"}
+
+
+# ----------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def profile() -> cbefore.Profile:
+    return _calibrated()
+
+
+@pytest.fixture(scope="module")
+def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("faults") / "cinego_upq.json"
+    save_profile(profile, p)
+    return p
+
+
+@pytest.fixture
+def daemons(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
+    started: list[Daemon] = []
+
+    def start(connect: str, *args: str) -> Daemon:
+        d = Daemon(tmp_path, connect, *args)
+        started.append(d)
+        return d
+
+    yield start
+    for d in started:
+        if d.proc.poll() is None:
+            d.stop(signal.SIGKILL)
+
+
+def _offline_alerts(profile: cbefore.Profile, case: Case) -> tuple[list[float], float]:
+    """Alert times (flight clock) of the chain streamed clean except for its gaps."""
+    flights = case.flights()
+    starts = _starts(flights)
+    t = np.concatenate([s + f.t_s for s, f in zip(starts, flights, strict=True)])
+    rpm = np.concatenate([f.rpm for f in flights])
+    armed = np.concatenate([f.armed for f in flights])
+    keep = np.ones(len(t), dtype=bool)
+    for w in case.windows(flights):
+        if w.fault.kind == "gap":
+            keep &= ~((t >= w.t0) & (t < w.t1))
+    res = cbefore.StreamMonitor(profile).push_many(t[keep], rpm[keep], armed[keep])
+    names = np.asarray(cbefore.STATE_NAMES)[np.asarray(res.state)]
+    alerts = np.asarray(res.t)[np.isin(names, ("forecast", "loc"))]
+    loc = flights[-1].loc_time_s
+    assert loc is not None
+    return [float(x) for x in alerts], starts[-1] + float(loc)
+
+
+@pytest.mark.parametrize(
+    "case", [c for c in CASES if c.mode == "proxy" and c.name.startswith(("drop 0", "gap"))]
+)
+def test_clean_chain_offline(profile: cbefore.Profile, case: Case) -> None:
+    """The chosen flights (and their gaps) raise no alert before the manoeuvre, one before LOC."""
+    alerts, loc_t = _offline_alerts(profile, case)
+    manoeuvre = _starts(case.flights())[-1] + MANOEUVRE_S
+    assert alerts and manoeuvre < alerts[0] < loc_t - 0.2, (alerts[:3], manoeuvre, loc_t)
+
+
+# ----------------------------------------------------------------------------- analysis
+def _read_log(d: Daemon) -> list[dict[str, Any]]:
+    raw = d.events_path.read_text(encoding="utf-8")
+    assert raw.endswith("\n"), "the event log ends in a partial line"
+    lines = raw.split("\n")[:-1]
+    events = [json.loads(line) for line in lines]  # every line is strict JSON
+    assert events[0]["event"] == "start" and events[-1]["event"] == "summary"
+    assert events[-1]["signal"] == signal.SIGTERM
+    states = [e for e in events if e["event"] == "state"]
+    prev = "waiting"
+    for e in states:
+        assert e["prev"] == prev, ("state chain broken", e)
+        prev = e["state"]
+    assert events[-1]["state"] == prev
+    assert events[-1]["counters"]["state_changes"] == len(states), "state lines lost"
+    return events
+
+
+def _latency(states: list[dict[str, Any]], w: Window, reason: str) -> dict[str, Any]:
+    """First degraded line caused by window ``w`` and its latency."""
+    assert w.first_mono is not None, f"the fault {w.fault.label()} never acted"
+    assert w.last_esc_before_mono is not None
+    after = [e for e in states if e["mono"] > w.last_esc_before_mono and e["state"] == "degraded"]
+    assert after, f"no degraded state after {w.fault.label()} at {w.t0:.2f}"
+    ev = after[0]
+    assert ev["reason"] == reason, ev
+    out: dict[str, Any] = {"reason": ev["reason"], "alert": ev["alert"]}
+    if reason == "gap":
+        timer = ev["recv_mono"] is not None and ev["mono"] - ev["recv_mono"] > 0.005
+        if timer:  # detected by the gap timer: both ends are the daemon's own clock
+            out["local_ms"] = (ev["mono"] - ev["recv_mono"]) * 1e3
+            out["by"] = "timer"
+        else:  # detected by the first packet after the gap (shorter than the timer)
+            out["local_ms"] = (ev["mono"] - w.last_esc_before_mono) * 1e3
+            out["by"] = "packet"
+        out["proxy_ms"] = (ev["mono"] - w.last_esc_before_mono) * 1e3
+    else:
+        assert w.first_sender_us is not None and ev["esc_time_us"] is not None
+        out["sender_ms"] = (ev["esc_time_us"] - w.first_sender_us) / 1e3
+        out["by"] = "rate window"
+    out["recovered"] = [e["state"] for e in states if e["mono"] > ev["mono"]][:3]
+    return out
+
+
+def _analyse(
+    case: Case,
+    d: Daemon,
+    fake: FakeAutopilot,
+    flights: list[Flight],
+    windows: list[Window],
+    boot0: float,
+) -> dict[str, Any]:
+    events = _read_log(d)
+    states = [e for e in events if e["event"] == "state"]
+    summary = events[-1]
+    starts = _starts(flights)
+    loc_start = starts[-1]
+    manoeuvre = loc_start + MANOEUVRE_S
+    loc_label = flights[-1].loc_time_s
+    assert loc_label is not None
+    loc_t = loc_start + float(loc_label)
+
+    def ft(e: dict[str, Any]) -> float:
+        return float(e["esc_time_us"]) / 1e6 - boot0  # the sender's raw stamp
+
+    alerts = [e for e in states if e["state"] in ("forecast", "loc")]
+    t_start = fake.stream_start_mono or 0.0  # before it: the first autopilot (restart case)
+    false_nominal = [e for e in alerts if e["mono"] < t_start or ft(e) < loc_start]
+    false_loc = [e for e in alerts if loc_start <= ft(e) < manoeuvre]
+    true = [e for e in alerts if e["mono"] >= t_start and ft(e) >= manoeuvre]
+    assert not false_nominal, ("false alerts in the nominal flight", false_nominal[:2])
+    assert not false_loc, ("alerts before the manoeuvre", false_loc[:2])
+    trace = [(e["state"], e["reason"], round(ft(e), 3), e["dt_loc"]) for e in states]
+    assert true, ("no warning of the LOC flight", trace)
+    assert true[0]["prev"] == "nominal", ("not healthy before the manoeuvre", trace)
+    lead = loc_t - ft(true[0])
+    assert lead > 0, ("warned after the LOC label", loc_t, trace)
+    # what the autopilot heard: the STATUSTEXT warning arrived before the LOC label too
+    warn = [
+        t
+        for t, sev, text in fake.statustexts()
+        if sev <= 4 and "LOC" in text and t is not None and t >= manoeuvre
+    ]
+    assert warn and warn[0] < loc_t, fake.statustexts()
+    res: dict[str, Any] = {
+        "false_alerts": len(false_nominal) + len(false_loc),
+        "lead_s": lead,
+        "first_alert": true[0]["state"],
+        "statustext_lead_s": loc_t - warn[0],
+        "lines": len(events),
+        "states": len(states),
+        "stream": summary["stream"],
+        "bad_data": summary["counters"]["bad_data"],
+        "ignored_system": summary["counters"]["ignored_system"],
+        "degraded": [],
+    }
+    if case.degraded is not None:
+        for w in windows:
+            if w in windows[: len(flights) - 1]:
+                continue  # the separators
+            res["degraded"].append(_latency(states, w, case.degraded))
+    hb = {int(r.msg.system_status) for r in fake.messages("HEARTBEAT")}
+    res["heartbeat_status"] = sorted(hb)
+    res["statustexts"] = sorted({text for _, _, text in fake.statustexts()})
+    return res
+
+
+def _stream(
+    daemons: Callable[..., Daemon], profile_file: Path, case: Case
+) -> tuple[Daemon, FakeAutopilot, list[Flight], list[Window], float, dict[str, Any]]:
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    flights = case.flights()
+    windows = case.windows(flights)
+    proxy = FaultProxy(("127.0.0.1", port), windows, seed=7)
+    extra: dict[str, Any] = {}
+    others: list[FakeAutopilot] = []
+    proxy.start()
+    try:
+        if case.mode == "restart":
+            first = FakeAutopilot([flights[0]], target=proxy.address, speed=case.speed)
+            proxy.source = first
+            first.start()
+            others.append(first)
+            wait_for(lambda: (first.flight_time(time.monotonic()) or 0.0) > 6.0, 40, "6 s")
+            first.stop()  # reboot: new socket, sequence numbers and boot clock from zero
+            stop_mono = time.monotonic()
+            fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed, boot_offset_s=1.0)
+            extra["restart_mono"] = stop_mono
+            extra["first_last_esc"] = proxy._last_esc_mono
+        else:
+            fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed)
+        proxy.source = fake
+        fake.start()
+        if case.mode == "foreign":
+            wait_for(lambda: any(e["event"] == "vehicle" for e in d.events()), 30, "vehicle")
+            intruder = FakeAutopilot(
+                [_nominal(INTRUDER_SEED)] * 4, target=("127.0.0.1", port), sysid=7, speed=SPEED
+            )
+            intruder.stream_start_mono = time.monotonic()  # streams without being asked
+            intruder.stream_start_boot_s = intruder.boot_s(intruder.stream_start_mono)
+            intruder.start()
+            others.append(intruder)
+            extra["intruder"] = intruder
+        total = _starts(flights)[-1] + float(flights[-1].t_s[-1])
+        wait_for(fake.finished_stream.is_set, total / case.speed + 60, "the stream to finish")
+        time.sleep(0.3)
+        assert d.proc.poll() is None, "the daemon died"
+    finally:
+        fake_ref = locals().get("fake")
+        for f in [*others, *([fake_ref] if fake_ref is not None else [])]:
+            f.stop()
+        proxy.stop()
+    assert d.stop() == 0
+    extra["proxy_counts"] = dict(proxy.counts)
+    return d, fake, flights, windows, fake.stream_start_boot_s, extra
+
+
+@pytest.mark.parametrize(
+    "case",
+    [pytest.param(c, marks=pytest.mark.slow) if c.name in SLOW else c for c in CASES],
+    ids=[c.name.replace(" ", "_") for c in CASES],
+)
+def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, case: Case) -> None:
+    d, fake, flights, windows, boot0, extra = _stream(daemons, profile_file, case)
+    res = _analyse(case, d, fake, flights, windows, boot0)
+    counts = extra["proxy_counts"]
+    kinds = {f.kind for _, _, _, f in case.faults}
+    for k in kinds - {"gap"}:
+        if k != "drop" or any(f.p > 0 for _, _, _, f in case.faults):
+            assert counts.get(k, 0) > 0, (k, counts)
+    if "corrupt" in kinds:
+        assert res["bad_data"] > 0
+    if "dup" in kinds:
+        assert res["stream"]["duplicates"] > 0
+    if "reorder" in kinds:
+        assert res["stream"]["out_of_order"] > 0
+    for deg in res["degraded"]:
+        if deg["reason"] == "gap":
+            assert deg["local_ms"] < 100.0, deg  # daemon clock
+        assert "nominal" in deg["recovered"] or deg["recovered"][:1] == ["inactive"], deg
+    if case.name == "gap 10 s accel":
+        assert 5 in res["heartbeat_status"]  # MAV_STATE_CRITICAL while degraded
+        assert "cbefore: degraded: telemetry gap" in res["statustexts"]
+    if case.mode == "restart":
+        events = d.events()
+        assert events[-1]["assembler"]["clock_resets"] >= 1
+        assert fake.requests, "the daemon did not request the stream again"
+        states = [e for e in events if e["event"] == "state"]
+        deg = [
+            e for e in states if e["state"] == "degraded" and e["mono"] > extra["first_last_esc"]
+        ]
+        assert deg and deg[0]["reason"] == "gap"
+        res["degraded"] = [
+            {"reason": "gap", "local_ms": (deg[0]["mono"] - deg[0]["recv_mono"]) * 1e3}
+        ]
+        assert res["degraded"][0]["local_ms"] < 100.0
+    if case.mode == "foreign":
+        intruder = extra["intruder"]
+        assert intruder.esc_sent > 1000 and not intruder.requests
+        assert res["ignored_system"] > intruder.esc_sent // 2
+        vehicles = [e for e in d.events() if e["event"] == "vehicle"]
+        assert [v["sysid"] for v in vehicles] == [1]
+    res["proxy"] = counts
+    RESULTS[case.name] = res
+    print(f"\nFI {case.name}: {json.dumps(res, default=str)}")
+    assert math.isfinite(res["lead_s"])
