@@ -437,12 +437,12 @@ class PlainMonitor:
         out["active"] = active
         out["loc_now"] = loc_now
         out["dt_loc_s"] = math.nan if dt is None else dt / self.cfg.rate_hz
-        if not np.all(np.isfinite(speeds)) or not complete:
-            out["state"] = "degraded"
-        elif loc_now:
+        if loc_now:  # a warning is never masked by "degraded"
             out["state"] = "loc"
         elif dt is not None:
             out["state"] = "forecast"
+        elif not np.all(np.isfinite(speeds)) or not complete:
+            out["state"] = "degraded"
         else:
             out["state"] = "nominal"
         return out

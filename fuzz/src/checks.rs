@@ -197,12 +197,12 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
 ///
 /// States: `Inactive` (gate closed: everything NaN/false/None); `WarmingUp` (no forecast, no
 /// detection; only right after `Inactive` or a restart, or continuing a warm-up); `Nominal`
-/// (no forecast, every posterior defined); `Forecast` (dt Some, not LOC now, every posterior
-/// defined); `Loc` (LOC now, dt = 0, every posterior defined); `Degraded` (anything in range).
+/// (no forecast, every posterior defined); `Forecast` (dt Some, not LOC now); `Loc` (LOC now,
+/// dt = 0, the largest window's aggregate defined and >= threshold); `Degraded` (anything in
+/// range, no warning: a warning takes precedence over the degraded label).
 /// After `Inactive` or a restart (gap, too-slow, tick) the next state is `Inactive` or
 /// `WarmingUp`: windows restart on activation, and a restarted window cannot report at once.
-/// `loc_now` implies `Loc` or `Degraded` (a non-finite sample at which the largest window
-/// fires is reported as Degraded with `loc_now`). `dt_loc_s` may be 0 in `Forecast` (at the
+/// `loc_now` implies `Loc`. `dt_loc_s` may be 0 in `Forecast` (at the
 /// deadline sample of the only active forecasts).
 pub struct OutputChecker {
     k: usize,
@@ -342,17 +342,25 @@ impl OutputChecker {
                     o.dt_loc_s.is_some() && !o.loc_now,
                     "forecast: dt, not LOC now"
                 );
-                assert!(all_defined, "forecast: every posterior defined");
             }
             MonitorState::Loc => {
                 assert!(o.loc_now && o.dt_loc_s == Some(0.0), "loc: LOC now, dt 0");
-                assert!(all_defined, "loc: every posterior defined");
+                let big = o.window_probability[self.d - 1];
+                assert!(
+                    big >= self.threshold,
+                    "loc: largest window {big} below threshold"
+                );
             }
-            MonitorState::Degraded => {}
+            MonitorState::Degraded => {
+                assert!(
+                    o.dt_loc_s.is_none() && !o.loc_now,
+                    "degraded: a warning takes precedence"
+                );
+            }
         }
         if o.loc_now {
             assert!(
-                matches!(o.state, MonitorState::Loc | MonitorState::Degraded),
+                matches!(o.state, MonitorState::Loc),
                 "loc_now in state {:?}",
                 o.state
             );

@@ -311,12 +311,13 @@ impl Monitor {
         self.out.active.copy_from_slice(&c.active);
         self.out.loc_now = c.loc_now;
         self.out.dt_loc_s = c.dt_loc_samples.map(|s| s / self.config.sample_rate_hz);
-        self.out.state = if !finite || !all {
-            MonitorState::Degraded
-        } else if c.loc_now {
+        // A warning is never masked by a degraded label: LOC and forecast come first.
+        self.out.state = if c.loc_now {
             MonitorState::Loc
         } else if c.dt_loc_samples.is_some() {
             MonitorState::Forecast
+        } else if !finite || !all {
+            MonitorState::Degraded
         } else {
             MonitorState::Nominal
         };
