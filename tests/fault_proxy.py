@@ -13,6 +13,8 @@ flight time are applied to it, in the order given:
 * ``Fault("gap")``              drop everything (HEARTBEAT too): the link is silent
 * ``Fault("rate", keep=(2, 5))``  forward 2 of every 5 ESC_STATUS (500 Hz -> 200 Hz)
 
+:attr:`FaultProxy.stalls` lists the silences longer than 40 ms of local time between ESC frames
+outside any fault window: hiccups of the sending side (a loaded machine), not faults.
 Replies of the daemon go back to the last autopilot address unchanged. :attr:`FaultProxy.log`
 records, per fault window, when the fault first hit (local monotonic and sender time) and the
 last ESC frame forwarded before it, so latencies can be measured against the daemon's log.
@@ -100,6 +102,7 @@ class FaultProxy:
         self._rate_k = 0
         self._last_esc_mono: float | None = None
         self._last_esc_us: int | None = None
+        self.stalls: list[tuple[float, float]] = []  # (local time, silence s) outside faults
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fault-proxy", daemon=True)
 
@@ -201,6 +204,8 @@ class FaultProxy:
             held, self._held = self._held, None
             self._emit(held, now, delay)
         if us is not None and out:
+            if not active and self._last_esc_mono is not None and now - self._last_esc_mono > 0.04:
+                self.stalls.append((now, now - self._last_esc_mono))  # the sender hiccupped
             self._last_esc_mono = now
             self._last_esc_us = us
         self.counts["forwarded"] += len(out)

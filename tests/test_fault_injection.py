@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import signal
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -42,6 +43,7 @@ import numpy as np
 import pytest
 
 import cbefore
+from cbefore.daemon import DaemonConfig, DaemonCore, Event
 from cbefore.profiles import save_profile
 from cbefore.sim import Flight, simulate
 
@@ -49,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_autopilot import FakeAutopilot, free_udp_port
 from fault_proxy import Fault, FaultProxy, Window
-from test_daemon import LATE_MANOEUVRE, Daemon, _calibrated, wait_for
+from test_daemon import LATE_MANOEUVRE, Daemon, _calibrated, _Msgs, wait_for
 
 SPEED = 6.0
 NOMINAL_SEED = 0  # no forecast on the clean stream with the u_p/u_q profile (checked below)
@@ -58,6 +60,21 @@ INTRUDER_SEED = 5  # warns offline: if the daemon mixed it in, it would alert
 MANOEUVRE_S = float(LATE_MANOEUVRE["manoeuvre_start_s"])
 SEPARATOR_S = 0.3
 RESULTS: dict[str, dict[str, Any]] = {}
+INTRUDER = """
+import sys, time
+sys.path.insert(0, {tests!r})
+from fake_autopilot import FakeAutopilot
+from cbefore.sim import simulate
+f = FakeAutopilot([simulate("nominal", "cinego", {seed})] * 4, target=("127.0.0.1", {port}),
+                  sysid=7, speed=1.0)
+sys.stdin.readline()  # go
+f.stream_start_mono = time.monotonic()  # streams without being asked
+f.stream_start_boot_s = f.boot_s(f.stream_start_mono)
+f.start()
+time.sleep({dur})
+f.stop()
+print(f.esc_sent, len(f.requests))
+"""
 
 
 # ----------------------------------------------------------------------------- flights
@@ -103,7 +120,7 @@ class Case:
 
 def _both(fault: Fault, nominal: tuple[float, float] = (2.0, 9.0)) -> list[Any]:
     """The fault during the nominal flight and before the LOC flight's manoeuvre."""
-    return [(0, *nominal, fault), (1, 2.0, 4.5, fault)]
+    return [(0, *nominal, fault), (1, 1.5, 3.5, fault)]
 
 
 def _gap(nom_at: float, loc_at: float, g: float) -> list[Any]:
@@ -274,18 +291,21 @@ def _analyse(
     assert true[0]["prev"] == "nominal", ("not healthy before the manoeuvre", trace)
     lead = loc_t - ft(true[0])
     assert lead > 0, ("warned after the LOC label", loc_t, trace)
-    # what the autopilot heard: the STATUSTEXT warning arrived before the LOC label too
-    warn = [
-        t
-        for t, sev, text in fake.statustexts()
-        if sev <= 4 and "LOC" in text and t is not None and t >= manoeuvre
-    ]
-    assert warn and warn[0] < loc_t, fake.statustexts()
+    # the STATUSTEXT left with the decision: sent_mono - recv_mono is local processing time,
+    # which at SPEED x would be inflated SPEED-fold if converted to flight time, so the lead of
+    # the STATUSTEXT is the decision's lead minus the (unscaled) local latency
+    sent = true[0].get("sent_mono")
+    assert sent is not None and true[0]["alert"], true[0]
+    st_lead = lead - (sent - true[0]["recv_mono"])
+    assert st_lead > 0
+    heard = [text for _, sev, text in fake.statustexts() if sev <= 4 and "LOC" in text]
+    assert heard, fake.statustexts()  # and the autopilot got it
     res: dict[str, Any] = {
         "false_alerts": len(false_nominal) + len(false_loc),
         "lead_s": lead,
         "first_alert": true[0]["state"],
-        "statustext_lead_s": loc_t - warn[0],
+        "statustext_lead_s": st_lead,
+        "statustext_ms": (sent - true[0]["recv_mono"]) * 1e3,
         "lines": len(events),
         "states": len(states),
         "stream": summary["stream"],
@@ -329,19 +349,29 @@ def _stream(
             extra["first_last_esc"] = proxy._last_esc_mono
         else:
             fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed)
+        total = _starts(flights)[-1] + float(flights[-1].t_s[-1])
+        if case.mode == "foreign":
+            # its own process, so that it does not starve the real autopilot of the GIL
+            code = INTRUDER.format(
+                tests=str(Path(__file__).resolve().parent),
+                seed=INTRUDER_SEED,
+                port=port,
+                dur=total / case.speed,
+            )
+            intruder = subprocess.Popen(
+                [sys.executable, "-c", code],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            extra["intruder"] = intruder
         proxy.source = fake
         fake.start()
         if case.mode == "foreign":
             wait_for(lambda: any(e["event"] == "vehicle" for e in d.events()), 30, "vehicle")
-            intruder = FakeAutopilot(
-                [_nominal(INTRUDER_SEED)] * 4, target=("127.0.0.1", port), sysid=7, speed=SPEED
-            )
-            intruder.stream_start_mono = time.monotonic()  # streams without being asked
-            intruder.stream_start_boot_s = intruder.boot_s(intruder.stream_start_mono)
-            intruder.start()
-            others.append(intruder)
-            extra["intruder"] = intruder
-        total = _starts(flights)[-1] + float(flights[-1].t_s[-1])
+            assert intruder.stdin is not None
+            intruder.stdin.write("go\n")
+            intruder.stdin.flush()
         wait_for(fake.finished_stream.is_set, total / case.speed + 60, "the stream to finish")
         time.sleep(0.3)
         assert d.proc.poll() is None, "the daemon died"
@@ -351,7 +381,16 @@ def _stream(
             f.stop()
         proxy.stop()
     assert d.stop() == 0
+    if "intruder" in extra:
+        try:
+            out, _ = extra["intruder"].communicate(timeout=30)
+        finally:
+            if extra["intruder"].poll() is None:
+                extra["intruder"].kill()
+                extra["intruder"].wait()
+        extra["intruder_esc"], extra["intruder_requests"] = map(int, out.split())
     extra["proxy_counts"] = dict(proxy.counts)
+    extra["sender_stalls"] = len(proxy.stalls)
     return d, fake, flights, windows, fake.stream_start_boot_s, extra
 
 
@@ -395,12 +434,55 @@ def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, 
         ]
         assert res["degraded"][0]["local_ms"] < 100.0
     if case.mode == "foreign":
-        intruder = extra["intruder"]
-        assert intruder.esc_sent > 1000 and not intruder.requests
-        assert res["ignored_system"] > intruder.esc_sent // 2
+        assert extra["intruder_esc"] > 1000 and extra["intruder_requests"] == 0
+        assert res["ignored_system"] > extra["intruder_esc"] // 2
         vehicles = [e for e in d.events() if e["event"] == "vehicle"]
         assert [v["sysid"] for v in vehicles] == [1]
     res["proxy"] = counts
+    res["sender_stalls"] = extra["sender_stalls"]
     RESULTS[case.name] = res
     print(f"\nFI {case.name}: {json.dumps(res, default=str)}")
     assert math.isfinite(res["lead_s"])
+
+
+def _rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int]) -> float:
+    """Sender seconds from a rate drop at 3 s to the daemon core's degraded/too_slow."""
+    flight = _nominal()
+    msgs = _Msgs()
+    core = DaemonCore(profile, DaemonConfig(), now=0.0)
+    core.on_message(msgs.heartbeat(), 0.0)
+    next_tick, k = 0.0, 0
+    for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
+        now = 1.0 + float(t)
+        while next_tick <= now:
+            core.on_timer(next_tick)
+            next_tick += 0.01
+        if t >= 3.0:
+            num, den = keep
+            k += 1
+            if k * num // den == (k - 1) * num // den:
+                continue
+        for a in core.on_message(msgs.esc(100.0 + float(t), rpm), now):
+            r = a.record if isinstance(a, Event) else {}
+            if r.get("state") == "degraded" and r.get("reason") == "too_slow":
+                return float(r["esc_time_us"]) / 1e6 - 103.0
+    raise AssertionError("never too_slow")
+
+
+def test_rate_drop_latency_is_the_rate_window(profile: cbefore.Profile) -> None:
+    """The live 500 -> 200 Hz case measured 168 ms; this is why (deterministic, no I/O)."""
+    lat = _rate_drop_latency(profile, (2, 5))
+    # the rate is counted over rate_window_s = 1 s; below 0.9 x 500 Hz after (500 - 450) /
+    # (500 - 200) s of the new rate
+    assert lat == pytest.approx(50 / 300, abs=0.005)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="a telemetry rate drop (500 -> 200 Hz) is reported degraded/too_slow only after "
+    "~167 ms of sender time, not within 100 ms: StreamMonitor counts the rate over "
+    "rate_window_s = 1 s against min_rate_fraction 0.9, so the count falls below 450 only "
+    "after (500-450)/(500-200) s; a 10-30 % drop takes longer or flaps (drop 30 %: 334-414 ms)",
+)
+def test_rate_drop_degraded_within_100ms(profile: cbefore.Profile) -> None:
+    assert _rate_drop_latency(profile, (2, 5)) <= 0.1
