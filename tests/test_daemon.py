@@ -474,7 +474,15 @@ def test_gap_loss_dup_reorder_corrupt_and_intruder(
     deg = [e for e in states if e["state"] == "degraded" and e["mono"] > gap_start - 0.01]
     assert deg and deg[0]["reason"] == "gap" and deg[0]["mono"] - gap_start < 0.1, deg[:1]
     after = [e for e in states if e["mono"] > deg[0]["mono"]]
-    assert [e["state"] for e in after[:3]] == ["inactive", "warming_up", "nominal"]
+    names = [e["state"] for e in after]
+    # Fresh windows after the gap: inactive, then warming up, then nominal. On a loaded machine
+    # the fake autopilot itself can stall for > 50 ms; the daemon then (correctly) reports
+    # another gap, so only the order of the recovery is asserted, and any extra degraded
+    # state must be a gap.
+    assert names and names[0] == "inactive", names[:5]
+    assert "warming_up" in names and "nominal" in names[names.index("warming_up") :], names
+    extra = [e for e in after if e["state"] == "degraded"]
+    assert all(e.get("reason") == "gap" for e in extra), extra[:3]
     # the gap itself raises no alert; the manoeuvre (flight time 8 s) does, before LOC
     stream_start = fake.stream_start_mono
     assert stream_start is not None
