@@ -33,9 +33,13 @@ bench: ## criterion benches of the core, Python vs plain numpy, replay speed, da
 	$(PY) benches/bench_replay.py --minutes 2
 	$(PY) benches/bench_latency.py --flights 2
 
+fuzz-smoke: ## build the cargo-fuzz targets and run each briefly (CI); longer: scripts/fuzz.sh 600
+	command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
+	scripts/fuzz.sh 10
+
 reference-result: ## regenerate docs/results (simulated data set, calibration, evaluation; minutes)
 	$(PY) benches/reference_result.py --jobs 2
 
-ci: install lint test ## what CI runs
+ci: install lint test fuzz-smoke ## what CI runs
 
-.PHONY: help install test-py test-rust test lint bench reference-result ci
+.PHONY: help install test-py test-rust test lint bench fuzz-smoke reference-result ci
