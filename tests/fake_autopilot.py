@@ -67,6 +67,7 @@ class FakeAutopilot:
         boot_offset_s: float = 20.0,
         attitude_hz: float = 50.0,
         signing_key: bytes | None = None,
+        sign_outgoing: bool = False,
         record_sends: bool = False,
         sock: socket.socket | None = None,
     ) -> None:
@@ -91,6 +92,13 @@ class FakeAutopilot:
         if signing_key is not None:
             self.rx.signing.secret_key = signing_key
             self.rx.signing.allow_unsigned_callback = lambda mav, msg_id: False
+            if sign_outgoing:
+                # MAVLink 2 signing timestamp: 10 us units since 2015-01-01 (the receiver
+                # rejects timestamps more than a minute older than its own clock).
+                self.mav.signing.secret_key = signing_key
+                self.mav.signing.sign_outgoing = True
+                self.mav.signing.link_id = 0
+                self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.received: list[Received] = []
         self.requests: list[tuple[float, int, int]] = []  # (mono, msg id, interval us)
         self.sent_esc_mono: dict[int, float] = {}  # sender stamp (us) -> local send time

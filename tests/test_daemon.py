@@ -624,6 +624,49 @@ def test_ardupilot_style_rate_check_and_signing(
     assert d.events()[-1]["measured_rate_hz"] == pytest.approx(200.0, rel=0.02)
 
 
+def test_require_signed_drops_unsigned_autopilot(
+    daemons: Callable[..., Daemon], tmp_path: Path
+) -> None:
+    flight = simulate("nominal", "cinego", 4, rate_hz=200.0)
+    key = bytes(range(32))
+    key_file = tmp_path / "key.hex"
+    key_file.write_text(key.hex() + "\n")
+    args = ("--preset", "cinego", "--layout", LAYOUT, "--rate", "200")
+    # an unsigned autopilot is never accepted: the daemon keeps waiting for a HEARTBEAT
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", *args, "--signing-key-file", str(key_file),
+                "--require-signed")  # fmt: skip
+    fake = FakeAutopilot([flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0)
+    fake.start()
+    try:
+        time.sleep(2.0)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    assert not fake.requests  # it never asked this autopilot for telemetry
+    assert not [e for e in d.states() if e["state"] in ("warming_up", "nominal")]
+    # the same autopilot signing with the key is accepted
+    port = free_udp_port()
+    d = daemons(f"udpin:127.0.0.1:{port}", *args, "--signing-key-file", str(key_file),
+                "--require-signed")  # fmt: skip
+    fake = FakeAutopilot(
+        [flight],
+        target=("127.0.0.1", port),
+        style="ardupilot",
+        speed=4.0,
+        signing_key=key,
+        sign_outgoing=True,
+    ).start()
+    try:
+        wait_for(fake.finished_stream.is_set, 20, "the stream")
+        time.sleep(0.3)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    assert fake.requests
+    assert "nominal" in [e["state"] for e in d.states()]
+
+
 def _rss_kb(pid: int) -> int:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):

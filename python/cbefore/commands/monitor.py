@@ -100,6 +100,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--signing-link-id", type=int, default=0, help="signing link id (0-255)")
     p.add_argument(
+        "--require-signed",
+        action="store_true",
+        help="with a signing key: also verify incoming traffic, dropping every message not "
+        "signed with the key (default: incoming traffic is not verified)",
+    )
+    p.add_argument(
         "--attitude-rate",
         type=float,
         default=50.0,
@@ -178,12 +184,16 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
         link_timeout_s=args.link_timeout,
     )
     link_id = _id(args.signing_link_id, "--signing-link-id", 0)
+    key = load_signing_key(args.signing_key, args.signing_key_file)
+    if args.require_signed and key is None:
+        raise ConfigError("--require-signed needs --signing-key or --signing-key-file")
     return RunnerOptions(
         spec=spec,
         events=args.events,
         source_system=_id(args.source_system, "--source-system"),
-        signing_key=load_signing_key(args.signing_key, args.signing_key_file),
+        signing_key=key,
         signing_link_id=link_id or 0,
+        require_signed=args.require_signed,
         config=cfg,
         max_runtime_s=args.max_runtime,
     )

@@ -84,6 +84,9 @@ class RunnerOptions:
     source_system: int | None = None
     signing_key: bytes | None = None
     signing_link_id: int = 0
+    # With a signing key: drop incoming messages that are not signed with it (pymavlink drops
+    # badly signed ones whenever signing is set up).
+    require_signed: bool = False
     config: DaemonConfig | None = None
     max_runtime_s: float | None = None
 
@@ -139,7 +142,9 @@ class _Runner:
             link.conn.setup_signing(
                 self.opts.signing_key,
                 sign_outgoing=True,
-                allow_unsigned_callback=_allow_unsigned,
+                allow_unsigned_callback=_reject_unsigned
+                if self.opts.require_signed
+                else _allow_unsigned,
                 link_id=self.opts.signing_link_id,
             )
         self.link = link
@@ -321,6 +326,11 @@ class _Runner:
 def _allow_unsigned(mav: Any, msg_id: int) -> bool:
     """Incoming traffic may be unsigned (the autopilot link usually is); outgoing is signed."""
     return True
+
+
+def _reject_unsigned(mav: Any, msg_id: int) -> bool:
+    """``--require-signed``: only messages signed with the key are accepted."""
+    return False
 
 
 def run_daemon(
