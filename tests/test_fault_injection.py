@@ -482,7 +482,7 @@ def test_rate_drop_latency_is_the_rate_window(profile: cbefore.Profile) -> None:
     reason="a telemetry rate drop (500 -> 200 Hz) is reported degraded/too_slow only after "
     "~167 ms of sender time, not within 100 ms: StreamMonitor counts the rate over "
     "rate_window_s = 1 s against min_rate_fraction 0.9, so the count falls below 450 only "
-    "after (500-450)/(500-200) s; a 10-30 % drop takes longer or flaps (drop 30 %: 334-414 ms)",
+    "after (500-450)/(500-200) s; a 10-30 % drop takes longer or flaps (drop 30 %: 280-415 ms)",
 )
 def test_rate_drop_degraded_within_100ms(profile: cbefore.Profile) -> None:
     assert _rate_drop_latency(profile, (2, 5)) <= 0.1
