@@ -156,6 +156,7 @@ def calibrate(
     loc_window_s: float | None = None,
     method: str = "linear",
     name: str | None = None,
+    loc_times_s: Sequence[float | None] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Calibration:
     """Builds a profile whose references come from ``nominal`` (and ``loc``) flights.
@@ -164,8 +165,12 @@ def calibrate(
     LOC label the data-driven LOC reference reaches. ``detrend_window``, ``ac1_window``,
     ``detector_windows`` and ``threshold`` override the preset (samples at the profile's rate).
     The profile's provenance names every flight used, so an evaluation can check that none of
-    its flights was seen in calibration.
+    its flights was seen in calibration. ``loc_times_s`` gives the LOC label of each ``loc``
+    flight when the caller has them (e.g. from a data-set manifest); otherwise each flight's
+    sidecar or attitude is read (:func:`cbefore.labels.labels_for`).
     """
+    if loc_times_s is not None and len(loc_times_s) != len(loc):
+        raise ConfigError(f"{len(loc_times_s)} LOC times for {len(loc)} LOC flights")
     overrides: dict[str, object] = {
         "detrend_window": detrend_window,
         "ac1_window": ac1_window,
@@ -210,15 +215,15 @@ def calibrate(
         used_nom.append(name_i)
     loc_vals: list[list[FloatArray]] = [[] for _ in labels_k]
     used_loc: list[str] = []
-    for log in loc:
+    for i, log in enumerate(loc):
         name_i = _flight_name(log)
-        lab = labels_for(log)
-        if lab.loc_time_s is None:
+        t_loc = loc_times_s[i] if loc_times_s is not None else labels_for(log).loc_time_s
+        if t_loc is None:
             raise LogReadError(log.path, "given as a LOC flight but has no LOC label")
         if progress:
             progress(f"LOC {name_i}")
         tr = ews_trace(log, shaped, method=method)
-        sel = tr.active & (tr.t_s <= lab.loc_time_s) & (tr.t_s > lab.loc_time_s - span)
+        sel = tr.active & (tr.t_s <= t_loc) & (tr.t_s > t_loc - span)
         got = [_finite_rows(tr.ews[sel, k]) for k in range(len(labels_k))]
         if min(g.size for g in got) == 0:
             skipped.append(f"{name_i}: no E_k values before its LOC label (too short to warm up)")

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cbefore._core import Profile, Reference
-from cbefore.calibration import ews_trace
+from cbefore.calibration import calibrate
 from cbefore.errors import CbeforeError, ConfigError
 from cbefore.evaluation.baselines import cascade_warnings
 from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, load_flight_file
@@ -169,25 +169,18 @@ def _scenario_from_name(name: str) -> str:
     return "?"
 
 
-def _shaped(task: SweepTask, nominal: Any, loc: Any, threshold: float | None, name: str) -> Profile:
-    return Profile.from_preset(
+def _check_config(task: SweepTask, threshold: float | None) -> None:
+    """Raises ConfigError for a grid point the core rejects, before any flight is run."""
+    Profile.from_preset(
         task.preset,
         layout=task.layout,
-        nominal=nominal,
-        loc=loc,
+        nominal=Reference.uniform(-1.0, 1.0),
         rate_hz=task.rate_hz,
         signals=list(task.signals),
         detrend_window=task.detrend,
         ac1_window=task.ac1,
         detector_windows=list(task.windows) if task.windows else None,
         threshold=threshold,
-        max_atoms=task.max_atoms,
-        name=name,
-        provenance=(
-            "sweep: calibrated on "
-            + ", ".join(s.name for s in task.calibration)
-            + ("" if task.loc_reference == "data" else "; LOC reference assumed U[0.9, 1.0]")
-        ),
     )
 
 
@@ -203,42 +196,27 @@ def build_profile(
     threshold: float | None = None,
     calibration: Sequence[LoadedFlight] | None = None,
 ) -> Profile:
-    """The profile of one grid point, references from the task's calibration flights."""
+    """The profile of one grid point, references from the task's calibration flights
+    (:func:`cbefore.calibration.calibrate`, the same rule as ``cbefore calibrate``)."""
     flights = list(calibration) if calibration is not None else _load(task.calibration)
-    shaped = _shaped(task, Reference.uniform(-1.0, 1.0), None, threshold, "shape")
-    k = len(shaped.ews_specs)
-    rate = shaped.sample_rate_hz
-    span = shaped.detector_windows[-1] / rate
-    nom: list[list[FloatArray]] = [[] for _ in range(k)]
-    loc: list[list[FloatArray]] = [[] for _ in range(k)]
-    for fl in flights:
-        if fl.category == "flyaway":
-            continue
-        tr = ews_trace(fl.log, shaped)
-        if fl.category == "nominal":
-            sel = tr.active
-        elif task.loc_reference == "data":
-            assert fl.labels.loc_time_s is not None
-            lt = fl.labels.loc_time_s
-            sel = tr.active & (tr.t_s <= lt) & (tr.t_s > lt - span)
-        else:
-            continue
-        for j in range(k):
-            v = tr.ews[sel, j]
-            (nom if fl.category == "nominal" else loc)[j].append(v[np.isfinite(v)])
-    labels = [s for s, _, _ in shaped.ews_specs]
-    nom_cat = [np.concatenate(v) if v else np.empty(0) for v in nom]
-    if min(v.size for v in nom_cat) < 10:
-        raise ConfigError("the calibration split gives fewer than 10 nominal E_k values")
-    loc_cat = [np.concatenate(v) if v else np.empty(0) for v in loc]
-    use_loc = task.loc_reference == "data" and min(v.size for v in loc_cat) > 0
-    return _shaped(
-        task,
-        dict(zip(labels, nom_cat, strict=True)),
-        dict(zip(labels, loc_cat, strict=True)) if use_loc else None,
-        threshold,
-        f"sweep {task.preset} {'/'.join(task.signals)}",
+    nominal = [fl for fl in flights if fl.category == "nominal"]
+    loc = [fl for fl in flights if fl.category == "loc"] if task.loc_reference == "data" else []
+    cal = calibrate(
+        [fl.log for fl in nominal],
+        [fl.log for fl in loc],
+        preset=task.preset,
+        layout=task.layout,
+        rate_hz=task.rate_hz,
+        signals=list(task.signals),
+        detrend_window=task.detrend,
+        ac1_window=task.ac1,
+        detector_windows=list(task.windows) if task.windows else None,
+        threshold=threshold,
+        max_atoms=task.max_atoms,
+        name=f"sweep {task.preset} {'/'.join(task.signals)}",
+        loc_times_s=[fl.labels.loc_time_s for fl in loc],
     )
+    return cal.profile
 
 
 def _row(task: SweepTask, prof: Profile, outcomes: list[FlightOutcome]) -> SweepRow:
@@ -330,7 +308,7 @@ def make_tasks(
             max_atoms=max_atoms,
         )
         for thr in grid.thresholds:
-            _shaped(t, Reference.uniform(-1.0, 1.0), None, thr, "check")  # raises ConfigError
+            _check_config(t, thr)
         tasks.append(t)
     return tasks
 
