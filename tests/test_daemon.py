@@ -20,7 +20,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -344,21 +344,6 @@ class Daemon:
 
     def states(self) -> list[dict[str, Any]]:
         return [e for e in self.events() if e["event"] == "state"]
-
-
-@pytest.fixture
-def daemons(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
-    started: list[Daemon] = []
-
-    def start(connect: str, *args: str) -> Daemon:
-        d = Daemon(tmp_path, connect, *args)
-        started.append(d)
-        return d
-
-    yield start
-    for d in started:
-        if d.proc.poll() is None:
-            d.stop(signal.SIGKILL)
 
 
 def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:

@@ -34,7 +34,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,21 +168,6 @@ def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFact
     p = tmp_path_factory.mktemp("faults") / "cinego_upq.json"
     save_profile(profile, p)
     return p
-
-
-@pytest.fixture
-def daemons(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
-    started: list[Daemon] = []
-
-    def start(connect: str, *args: str) -> Daemon:
-        d = Daemon(tmp_path, connect, *args)
-        started.append(d)
-        return d
-
-    yield start
-    for d in started:
-        if d.proc.poll() is None:
-            d.stop(signal.SIGKILL)
 
 
 def _offline_alerts(profile: cbefore.Profile, case: Case) -> tuple[list[float], float]:
