@@ -608,11 +608,18 @@ impl StreamMonitor {
             let mut was_slow = inner.health() == core_::InputHealth::TooSlow;
             for (i, row) in view.rows().into_iter().enumerate() {
                 let a = armed_view.as_ref().map(|a| a[i]);
-                for (dst, src) in row_buf.iter_mut().zip(row.iter()) {
-                    *dst = *src;
-                }
+                // Borrow C-contiguous rows; copy only strided ones.
+                let speeds: &[f64] = match row.as_slice() {
+                    Some(s) => s,
+                    None => {
+                        for (dst, src) in row_buf.iter_mut().zip(row.iter()) {
+                            *dst = *src;
+                        }
+                        &row_buf
+                    }
+                };
                 let t = tv[i];
-                let o = inner.push(t, &row_buf, a, |tg, s| cols.push(tg, s))?;
+                let o = inner.push(t, speeds, a, |tg, s| cols.push(tg, s))?;
                 if let Some(ev) = outcome_event(o, was_slow) {
                     cols.events.push((t, ev.to_string()));
                 }
