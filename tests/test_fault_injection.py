@@ -238,7 +238,7 @@ def _latency(states: list[dict[str, Any]], w: Window, reason: str) -> dict[str, 
     else:
         assert w.first_sender_us is not None and ev["esc_time_us"] is not None
         out["sender_ms"] = (ev["esc_time_us"] - w.first_sender_us) / 1e3
-        out["by"] = "rate window"
+        out["by"] = "rate check"
     out["recovered"] = [e["state"] for e in states if e["mono"] > ev["mono"]][:3]
     return out
 
@@ -401,6 +401,8 @@ def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, 
     for deg in res["degraded"]:
         if deg["reason"] == "gap":
             assert deg["local_ms"] < 100.0, deg  # daemon clock
+        if "rate" in kinds:
+            assert deg["sender_ms"] < 100.0, deg  # the drop window (docs/algorithm.md 8)
         assert "nominal" in deg["recovered"] or deg["recovered"][:1] == ["inactive"], deg
     if case.name == "gap 10 s accel":
         assert 5 in res["heartbeat_status"]  # MAV_STATE_CRITICAL while degraded
@@ -454,20 +456,25 @@ def _rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int]) -> float
     raise AssertionError("never too_slow")
 
 
-def test_rate_drop_latency_is_the_rate_window(profile: cbefore.Profile) -> None:
-    """The live 500 -> 200 Hz case measured 168 ms; this is why (deterministic, no I/O)."""
-    lat = _rate_drop_latency(profile, (2, 5))
-    # the rate is counted over rate_window_s = 1 s; below 0.9 x 500 Hz after (500 - 450) /
-    # (500 - 200) s of the new rate
-    assert lat == pytest.approx(50 / 300, abs=0.005)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="a telemetry rate drop (500 -> 200 Hz) is reported degraded/too_slow only after "
-    "~167 ms of sender time, not within 100 ms: StreamMonitor counts the rate over "
-    "rate_window_s = 1 s against min_rate_fraction 0.9, so the count falls below 450 only "
-    "after (500-450)/(500-200) s; a 10-30 % drop takes longer or flaps (drop 30 %: 280-415 ms)",
+@pytest.mark.parametrize(
+    ("keep", "bound_s"),
+    [
+        # 500 -> 200 Hz: the 0.1 s drop window falls below 0.6 x 500 Hz after
+        # (1 - 0.6) x 50 / (500 - 200) s = 67 ms
+        ((2, 5), 50 * 0.4 / 300),
+        # 500 -> 250 Hz: 0.4 x 50 / 250 = 80 ms
+        ((1, 2), 50 * 0.4 / 250),
+        # 500 -> 400 Hz is above the drop threshold: the 1 s window catches it after
+        # (500 - 450) / (500 - 400) s = 0.5 s
+        ((4, 5), 50 / 100),
+    ],
 )
-def test_rate_drop_degraded_within_100ms(profile: cbefore.Profile) -> None:
+def test_rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int], bound_s: float) -> None:
+    """Sender seconds from a rate drop to the daemon core's degraded/too_slow line
+    (deterministic, no I/O): the rule of docs/algorithm.md section 8."""
+    assert _rate_drop_latency(profile, keep) == pytest.approx(bound_s, abs=0.005)
+
+
+def test_rate_drop_to_200hz_degraded_within_100ms(profile: cbefore.Profile) -> None:
+    """The issue's bound for the live 500 -> 200 Hz case (also measured through the proxy)."""
     assert _rate_drop_latency(profile, (2, 5)) <= 0.1

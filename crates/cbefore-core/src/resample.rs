@@ -12,9 +12,19 @@
 //!   both are dropped and counted.
 //! * A jump longer than `max_gap_s` is a gap: nothing is bridged, the grid restarts at the new
 //!   sample and the caller restarts the monitor's windows.
-//! * The input rate is measured over the last `rate_window_s`; below
-//!   `min_rate_fraction * rate_hz` the input is *too slow* and nothing is emitted: interpolating
-//!   slow telemetry up to the monitor's rate makes AC1 approach 1 by construction.
+//! * *Too slow* input is refused, never upsampled: interpolated samples are averages of their
+//!   neighbours and raise AC1, the quantity the detectors watch (at 500 Hz, i.i.d. loss of
+//!   15 % already causes false alarms on the simulator: `benches/loss_tolerance.py`). Two
+//!   estimates of the input rate, PX4-FailureDetector style (trip fast, clear slowly):
+//!   - *sustained*: over the last `rate_window_s` (1 s), below `min_rate_fraction` (0.9);
+//!   - *drop*: over the last `drop_window_s` (0.1 s), below `drop_rate_fraction` (0.6), so
+//!     that a rate drop to <= 300 Hz of 500 Hz is refused within 100 ms, while random loss of
+//!     10 % (45 +- 2 samples per 50) never trips it.
+//!
+//!   Either trips the state at once; it clears only after both estimates have stayed at or
+//!   above `resume_rate_fraction` (0.92) and `drop_rate_fraction` for `resume_hold_s` (0.5 s),
+//!   so a stream at the threshold does not flap (each entry restarts the monitor's windows).
+//!   While too slow nothing is emitted.
 
 use alloc::vec;
 use alloc::vec::Vec;
@@ -47,6 +57,35 @@ pub struct ResamplerConfig {
     pub min_rate_fraction: f64,
     /// Trailing window over which the input rate is measured, seconds. [0.1, 10], default 1.
     pub rate_window_s: f64,
+    /// Short trailing window that catches a rate drop quickly, seconds.
+    /// [0.02, `rate_window_s`], default 0.1.
+    #[serde(default = "default_drop_window_s")]
+    pub drop_window_s: f64,
+    /// Least rate over `drop_window_s`, as a fraction of `rate_hz`.
+    /// (0, `min_rate_fraction`], default 0.6.
+    #[serde(default = "default_drop_rate_fraction")]
+    pub drop_rate_fraction: f64,
+    /// Rate over `rate_window_s` needed to leave the too-slow state, as a fraction of
+    /// `rate_hz`. [`min_rate_fraction`, 10], default 0.92.
+    #[serde(default = "default_resume_rate_fraction")]
+    pub resume_rate_fraction: f64,
+    /// How long both rates must stay acceptable before the too-slow state clears, seconds.
+    /// [0, 10], default 0.5.
+    #[serde(default = "default_resume_hold_s")]
+    pub resume_hold_s: f64,
+}
+
+fn default_drop_window_s() -> f64 {
+    0.1
+}
+fn default_drop_rate_fraction() -> f64 {
+    0.6
+}
+fn default_resume_rate_fraction() -> f64 {
+    0.92
+}
+fn default_resume_hold_s() -> f64 {
+    0.5
 }
 
 impl ResamplerConfig {
@@ -58,6 +97,10 @@ impl ResamplerConfig {
             max_gap_s: 0.05,
             min_rate_fraction: 0.9,
             rate_window_s: 1.0,
+            drop_window_s: default_drop_window_s(),
+            drop_rate_fraction: default_drop_rate_fraction(),
+            resume_rate_fraction: default_resume_rate_fraction(),
+            resume_hold_s: default_resume_hold_s(),
         }
     }
 
@@ -86,6 +129,37 @@ impl ResamplerConfig {
                 "resampler.rate_window_s",
                 self.rate_window_s,
                 "[0.1, 10] s",
+            ));
+        }
+        let w = self.drop_window_s;
+        if !(w.is_finite() && w >= 0.02 && w <= self.rate_window_s) {
+            return Err(invalid(
+                "resampler.drop_window_s",
+                w,
+                "[0.02, rate_window_s] s",
+            ));
+        }
+        let f = self.drop_rate_fraction;
+        if !(f > 0.0 && f <= self.min_rate_fraction) {
+            return Err(invalid(
+                "resampler.drop_rate_fraction",
+                f,
+                "(0, min_rate_fraction]",
+            ));
+        }
+        let f = self.resume_rate_fraction;
+        if !(f >= self.min_rate_fraction && f <= 10.0) {
+            return Err(invalid(
+                "resampler.resume_rate_fraction",
+                f,
+                "[min_rate_fraction, 10]",
+            ));
+        }
+        if !(self.resume_hold_s.is_finite() && (0.0..=10.0).contains(&self.resume_hold_s)) {
+            return Err(invalid(
+                "resampler.resume_hold_s",
+                self.resume_hold_s,
+                "[0, 10] s",
             ));
         }
         Ok(())
@@ -139,9 +213,16 @@ pub struct Resampler {
     last_v: Vec<f64>,
     origin_t: f64,
     next_k: u64,
+    /// Arrival times of accepted samples since the last (re)start, a ring indexed by absolute
+    /// sample number modulo its length: `[long_start, rec_end)` lies within `rate_window_s`
+    /// of the newest, `[drop_start, rec_end)` within `drop_window_s`.
     times: Vec<f64>,
-    times_head: usize,
-    times_len: usize,
+    rec_end: u64,
+    long_start: u64,
+    drop_start: u64,
+    slow: bool,
+    /// While too slow: time since which both rates have been acceptable.
+    ok_since: Option<f64>,
     scratch: Vec<f64>,
     stats: ResamplerStats,
 }
@@ -161,8 +242,11 @@ impl Resampler {
             origin_t: 0.0,
             next_k: 0,
             times: vec![0.0; RATE_RING],
-            times_head: 0,
-            times_len: 0,
+            rec_end: 0,
+            long_start: 0,
+            drop_start: 0,
+            slow: false,
+            ok_since: None,
             scratch: vec![0.0; channels],
             stats: ResamplerStats::default(),
         })
@@ -183,24 +267,46 @@ impl Resampler {
         self.last_t
     }
 
-    /// Input rate measured over the trailing window, Hz; `None` until the window has at least
-    /// `rate_window_s / 2` of data (too little to judge).
-    pub fn measured_rate_hz(&self) -> Option<f64> {
-        if self.times_len < 2 {
-            return None;
-        }
-        let first = self.times[self.times_head];
-        let last = self.times[(self.times_head + self.times_len - 1) % RATE_RING];
-        let span = last - first;
-        if span < 0.5 * self.config.rate_window_s {
-            return None;
-        }
-        Some((self.times_len - 1) as f64 / span)
+    fn time_at(&self, i: u64) -> f64 {
+        // RATE_RING is a power of two far below u64::MAX: the index fits in usize.
+        self.times[(i % RATE_RING as u64) as usize]
     }
 
-    /// True when the measured rate is known and below the configured minimum.
+    fn rate_over(&self, start: u64, window_s: f64) -> Option<f64> {
+        let n = self.rec_end - start;
+        if n < 2 {
+            return None;
+        }
+        let span = self.time_at(self.rec_end - 1) - self.time_at(start);
+        if span < 0.5 * window_s {
+            return None;
+        }
+        Some((n - 1) as f64 / span)
+    }
+
+    /// Input rate measured over the trailing `rate_window_s`, Hz; `None` until the window has
+    /// at least `rate_window_s / 2` of data (too little to judge).
+    pub fn measured_rate_hz(&self) -> Option<f64> {
+        self.rate_over(self.long_start, self.config.rate_window_s)
+    }
+
+    /// Input rate over the trailing `drop_window_s`, Hz; `None` until it has half of it.
+    pub fn recent_rate_hz(&self) -> Option<f64> {
+        self.rate_over(self.drop_start, self.config.drop_window_s)
+    }
+
+    /// The lower of the two rate estimates that are known, Hz: the one that explains a
+    /// too-slow state.
+    pub fn limiting_rate_hz(&self) -> Option<f64> {
+        match (self.measured_rate_hz(), self.recent_rate_hz()) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// True while the input is too slow (see the module doc for the rule and its hysteresis).
     pub fn is_too_slow(&self) -> bool {
-        matches!(self.measured_rate_hz(), Some(r) if r < self.config.min_rate_fraction * self.config.rate_hz)
+        self.slow
     }
 
     /// True when no sample arrived for longer than `max_gap_s` before `now_s`.
@@ -208,16 +314,58 @@ impl Resampler {
         matches!(self.last_t, Some(t) if now_s - t > self.config.max_gap_s)
     }
 
+    fn clear_times(&mut self) {
+        self.rec_end = 0;
+        self.long_start = 0;
+        self.drop_start = 0;
+        self.slow = false;
+        self.ok_since = None;
+    }
+
     fn record_time(&mut self, t: f64) {
-        if self.times_len == RATE_RING {
-            self.times_head = (self.times_head + 1) % RATE_RING;
-            self.times_len -= 1;
+        if self.rec_end - self.long_start == RATE_RING as u64 {
+            self.long_start += 1;
         }
-        self.times[(self.times_head + self.times_len) % RATE_RING] = t;
-        self.times_len += 1;
-        while self.times_len > 1 && t - self.times[self.times_head] > self.config.rate_window_s {
-            self.times_head = (self.times_head + 1) % RATE_RING;
-            self.times_len -= 1;
+        let i = (self.rec_end % RATE_RING as u64) as usize;
+        self.times[i] = t;
+        self.rec_end += 1;
+        while self.rec_end - self.long_start > 1
+            && t - self.time_at(self.long_start) > self.config.rate_window_s
+        {
+            self.long_start += 1;
+        }
+        self.drop_start = self.drop_start.max(self.long_start);
+        while self.rec_end - self.drop_start > 1
+            && t - self.time_at(self.drop_start) > self.config.drop_window_s
+        {
+            self.drop_start += 1;
+        }
+        self.update_slow(t);
+    }
+
+    fn update_slow(&mut self, t: f64) {
+        let rate = self.config.rate_hz;
+        let long = self.measured_rate_hz();
+        let recent = self.recent_rate_hz();
+        let drop_min = self.config.drop_rate_fraction * rate;
+        let trip = matches!(long, Some(r) if r < self.config.min_rate_fraction * rate)
+            || matches!(recent, Some(r) if r < drop_min);
+        if trip {
+            self.slow = true;
+            self.ok_since = None;
+        } else if self.slow {
+            // An unknown estimate is not evidence of recovery.
+            let good = matches!(long, Some(r) if r >= self.config.resume_rate_fraction * rate)
+                && matches!(recent, Some(r) if r >= drop_min);
+            if good {
+                let since = *self.ok_since.get_or_insert(t);
+                if t - since >= self.config.resume_hold_s {
+                    self.slow = false;
+                    self.ok_since = None;
+                }
+            } else {
+                self.ok_since = None;
+            }
         }
     }
 
@@ -232,8 +380,7 @@ impl Resampler {
     pub fn reset(&mut self) {
         self.last_t = None;
         self.next_k = 0;
-        self.times_len = 0;
-        self.times_head = 0;
+        self.clear_times();
     }
 
     /// Feeds one sample; `emit(t_grid, values)` is called for each grid sample it completes.
@@ -273,15 +420,14 @@ impl Resampler {
         self.stats.accepted += 1;
         if t - t0 > self.config.max_gap_s {
             self.stats.gaps += 1;
-            self.times_len = 0;
-            self.times_head = 0;
+            self.clear_times();
             self.record_time(t);
             self.restart_at(t, values);
             self.emit_first(values, &mut emit);
             return Ok(PushOutcome::Gap);
         }
         self.record_time(t);
-        let too_slow = self.is_too_slow();
+        let too_slow = self.slow;
         loop {
             let tg = self.origin_t + self.next_k as f64 * dt_grid;
             if tg > t + GRID_TOLERANCE_S {
@@ -394,6 +540,132 @@ mod tests {
             }
         }
         assert_eq!(n, 500);
+    }
+
+    /// Feeds a 500 Hz stream from 0 to `t_end` s, keeping sample `k` when `keep(k, t)`;
+    /// returns (time of each too-slow entry, time of each exit).
+    fn run_500(t_end: f64, mut keep: impl FnMut(u64, f64) -> bool) -> (Vec<f64>, Vec<f64>) {
+        let mut r = Resampler::new(ResamplerConfig::new(500.0), 1).unwrap();
+        let (mut enter, mut exit) = (Vec::new(), Vec::new());
+        let mut slow = false;
+        let mut k = 0u64;
+        loop {
+            let t = k as f64 / 500.0;
+            if t > t_end {
+                break;
+            }
+            if keep(k, t) {
+                let o = r.push(t, &[0.0], |_, _| {}).unwrap();
+                assert_ne!(o, PushOutcome::Gap, "no gap at t {t}");
+                let now_slow = o == PushOutcome::TooSlow;
+                if now_slow && !slow {
+                    enter.push(t);
+                } else if !now_slow && slow {
+                    exit.push(t);
+                }
+                slow = now_slow;
+            }
+            k += 1;
+        }
+        (enter, exit)
+    }
+
+    /// xorshift64*: a fixed pseudo-random sequence without a dependency.
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.max(1);
+        move || {
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            (x.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn rate_drop_is_refused_within_100ms_and_clears_after_the_hold() {
+        // 500 Hz, then 200 Hz (2 of every 5 samples) from 3 s to 5 s, then 500 Hz again.
+        let (enter, exit) = run_500(8.0, |k, t| !(3.0..5.0).contains(&t) || (k * 2) % 5 < 2);
+        assert_eq!(enter.len(), 1, "{enter:?}");
+        let latency = enter[0] - 3.0;
+        // over the 0.1 s drop window: 50 samples fall below 30 after 0.4 * 50 / 300 s
+        assert!(latency > 0.05 && latency < 0.075, "latency {latency}");
+        assert_eq!(exit.len(), 1, "{exit:?}");
+        // the 1 s window needs ~(460 - 200) / 300 s to come back, then the 0.5 s hold
+        assert!(
+            exit[0] > 5.0 + 0.85 + 0.5 && exit[0] < 5.0 + 0.9 + 0.55,
+            "{exit:?}"
+        );
+    }
+
+    #[test]
+    fn random_loss_within_tolerance_never_trips() {
+        let mut u = rng(7);
+        let (enter, _) = run_500(120.0, |k, _| k == 0 || u() >= 0.05);
+        assert!(enter.is_empty(), "{enter:?}");
+    }
+
+    #[test]
+    fn loss_at_the_threshold_does_not_flap() {
+        // 10 % loss puts the 1 s rate right at 0.9 x 500 Hz; without the hysteresis
+        // (resume at 0.9, no hold) this sequence entered too-slow 302 times in 120 s.
+        let mut u = rng(11);
+        let (enter, exit) = run_500(120.0, |k, _| k == 0 || u() >= 0.10);
+        assert!(!enter.is_empty());
+        assert!(enter.len() <= 12, "{} entries in 120 s", enter.len());
+        assert!(exit.len() <= enter.len());
+    }
+
+    #[test]
+    fn sustained_mild_loss_is_refused_by_the_long_window() {
+        // 20 % loss never trips the drop window (40 of 50 samples) but is too slow.
+        let mut u = rng(3);
+        let (enter, exit) = run_500(10.0, |k, _| k == 0 || u() >= 0.2);
+        assert_eq!(enter.len(), 1);
+        assert!(enter[0] < 1.0, "{enter:?}");
+        assert!(exit.is_empty(), "{exit:?}");
+    }
+
+    #[test]
+    fn new_fields_are_validated() {
+        let base = ResamplerConfig::new(500.0);
+        let bad = [
+            ResamplerConfig {
+                drop_window_s: 0.01,
+                ..base
+            },
+            ResamplerConfig {
+                drop_window_s: 2.0,
+                ..base
+            },
+            ResamplerConfig {
+                drop_rate_fraction: 0.95,
+                ..base
+            },
+            ResamplerConfig {
+                drop_rate_fraction: 0.0,
+                ..base
+            },
+            ResamplerConfig {
+                resume_rate_fraction: 0.5,
+                ..base
+            },
+            ResamplerConfig {
+                resume_hold_s: f64::NAN,
+                ..base
+            },
+            ResamplerConfig {
+                resume_hold_s: -1.0,
+                ..base
+            },
+        ];
+        for c in bad {
+            assert!(c.validate().is_err(), "{c:?}");
+        }
+        assert!(base.validate().is_ok());
+        // configs written before these fields existed still load, with the defaults
+        let old = r#"{"rate_hz":500.0,"method":"linear","max_gap_s":0.05,"min_rate_fraction":0.9,"rate_window_s":1.0}"#;
+        let c: ResamplerConfig = serde_json::from_str(old).unwrap();
+        assert_eq!(c, base);
     }
 
     #[test]

@@ -449,6 +449,11 @@ fn outcome_event(o: core_::PushOutcome, was_slow: bool) -> Option<&'static str> 
 type Reduce = (Py<PyAny>, (String, Py<PyAny>));
 
 /// Resampler + monitor for timestamped telemetry (the daemon's and replay's common path).
+///
+/// Too-slow input is refused, never upsampled: the 1 s rate below `min_rate_fraction` or the
+/// 0.1 s rate below `drop_rate_fraction` of the profile's rate trips `too_slow` at once; it
+/// clears after both stayed at or above `resume_rate_fraction` / `drop_rate_fraction` for
+/// `resume_hold_s` (docs/algorithm.md section 8).
 #[pyclass(module = "cbefore._core")]
 pub struct StreamMonitor {
     inner: core_::StreamMonitor,
@@ -459,13 +464,21 @@ pub struct StreamMonitor {
 impl StreamMonitor {
     /// Stream monitor for `profile`; resampling `method` is `linear` or `zoh`.
     #[new]
-    #[pyo3(signature = (profile, *, method="linear", max_gap_s=0.05, min_rate_fraction=0.9, rate_window_s=1.0))]
+    #[pyo3(signature = (
+        profile, *, method="linear", max_gap_s=0.05, min_rate_fraction=0.9, rate_window_s=1.0,
+        drop_window_s=0.1, drop_rate_fraction=0.6, resume_rate_fraction=0.92, resume_hold_s=0.5,
+    ))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         profile: &Profile,
         method: &str,
         max_gap_s: f64,
         min_rate_fraction: f64,
         rate_window_s: f64,
+        drop_window_s: f64,
+        drop_rate_fraction: f64,
+        resume_rate_fraction: f64,
+        resume_hold_s: f64,
     ) -> PyResult<Self> {
         let method = match method {
             "linear" => core_::ResampleMethod::Linear,
@@ -482,6 +495,10 @@ impl StreamMonitor {
             max_gap_s,
             min_rate_fraction,
             rate_window_s,
+            drop_window_s,
+            drop_rate_fraction,
+            resume_rate_fraction,
+            resume_hold_s,
         };
         let monitor = profile.inner.monitor().py()?;
         Ok(Self {
@@ -515,7 +532,19 @@ impl StreamMonitor {
         self.inner.resampler().measured_rate_hz()
     }
 
-    /// Rate the profile needs, Hz.
+    /// Input rate over the short drop window, Hz (None until known).
+    #[getter]
+    fn recent_rate_hz(&self) -> Option<f64> {
+        self.inner.resampler().recent_rate_hz()
+    }
+
+    /// The lower of the two known rate estimates, Hz: what explains a too_slow state.
+    #[getter]
+    fn limiting_rate_hz(&self) -> Option<f64> {
+        self.inner.resampler().limiting_rate_hz()
+    }
+
+    /// Rate the profile needs over the 1 s window, Hz.
     #[getter]
     fn required_rate_hz(&self) -> f64 {
         let c = self.inner.resampler().config();

@@ -742,10 +742,10 @@ class DaemonCore:
             state == "degraded"
             and reason == "too_slow"
             and not self._rate_reported
-            and self.stream.measured_rate_hz is not None
+            and self.stream.limiting_rate_hz is not None
         ):
             self._rate_reported = True
-            m = self.stream.measured_rate_hz
+            m = self.stream.limiting_rate_hz
             req = self.stream.required_rate_hz
             out.append(
                 Notice(
@@ -772,7 +772,7 @@ class DaemonCore:
         self.counters["state_changes"] += 1
         dt = r.dt_loc_s if r is not None and state in ("forecast", "loc") else None
         sev, text, key = state_message(
-            state, reason, dt, self.stream.measured_rate_hz, self.stream.required_rate_hz
+            state, reason, dt, self.stream.limiting_rate_hz, self.stream.required_rate_hz
         )
         st = self.limiter.submit(now, key, StatusText(sev, text))
         if st is not None:
@@ -793,6 +793,7 @@ class DaemonCore:
             "sample": r.sample if r is not None else None,
             "health": self.stream.health,
             "rate_hz": _num(self.stream.measured_rate_hz),
+            "recent_rate_hz": _num(self.stream.recent_rate_hz),
             "alert": st.text if st is not None else None,
             "severity": sev,
         }
