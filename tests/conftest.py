@@ -8,7 +8,23 @@ from pathlib import Path
 
 import pytest
 
-from test_daemon import Daemon
+import cbefore
+from cbefore.profiles import save_profile
+from test_daemon import Daemon, _calibrated
+
+
+@pytest.fixture(scope="session")
+def profile() -> cbefore.Profile:
+    """The {u_p, u_q} CineGo profile calibrated on four simulated nominal flights."""
+    return _calibrated()
+
+
+@pytest.fixture(scope="session")
+def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """:func:`profile` saved as JSON (the daemon's ``--profile``)."""
+    p = tmp_path_factory.mktemp("profile") / "cinego_upq.json"
+    save_profile(profile, p)
+    return p
 
 
 @pytest.fixture

@@ -45,7 +45,6 @@ from cbefore.daemon import (
     state_message,
 )
 from cbefore.errors import ConfigError
-from cbefore.profiles import save_profile
 from cbefore.sim import simulate
 from cbefore.sources.mavlink import load_dialect
 
@@ -84,18 +83,6 @@ def _calibrated(rate_hz: float = 500.0) -> cbefore.Profile:
         settle_time_s=1.0,
         rate_hz=rate_hz,
     )
-
-
-@pytest.fixture(scope="module")
-def profile() -> cbefore.Profile:
-    return _calibrated()
-
-
-@pytest.fixture(scope="module")
-def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    p = tmp_path_factory.mktemp("daemon") / "cinego_upq.json"
-    save_profile(profile, p)
-    return p
 
 
 @pytest.fixture(scope="module")
@@ -286,6 +273,24 @@ def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profi
     assert {h.system_status for h in hbs} >= {3, 4}
     nvs = {a.name for _, a in acts if isinstance(a, NamedValue)}
     assert nvs == {"cbf_dtloc", "cbf_p", "cbf_state"}
+
+
+def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
+    profile: cbefore.Profile,
+) -> None:
+    flight = simulate("nominal", "cinego", 0, duration_s=4.0)
+    msgs = _Msgs()
+    core = DaemonCore(profile, DaemonConfig(), now=0.0)
+    core.on_message(msgs.heartbeat(), 0.0)
+    _drive(core, msgs, flight, 1.0)
+    acts = core.on_link_closed(5.5)
+    assert _states([(5.5, a) for a in acts]) == [(5.5, "degraded", "link_lost")]
+    assert core.counters["link_losses"] == 1
+    assert core.on_link_closed(5.6) == []  # once
+    # the runner logs link events itself; traffic clears the state without another one
+    acts = core.on_message(msgs.heartbeat(), 6.0)
+    assert not [a for a in acts if isinstance(a, Event) and a.record["event"] == "link"]
+    assert core.link_lost is False
 
 
 def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:

@@ -44,14 +44,13 @@ import pytest
 
 import cbefore
 from cbefore.daemon import DaemonConfig, DaemonCore, Event
-from cbefore.profiles import save_profile
 from cbefore.sim import Flight, simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_autopilot import FakeAutopilot, free_udp_port
 from fault_proxy import Fault, FaultProxy, Window
-from test_daemon import LATE_MANOEUVRE, Daemon, _calibrated, _Msgs, wait_for
+from test_daemon import LATE_MANOEUVRE, Daemon, _Msgs, wait_for
 
 SPEED = 6.0
 NOMINAL_SEED = 0  # no forecast on the clean stream with the u_p/u_q profile (checked below)
@@ -158,18 +157,6 @@ SLOW = {"gaps 0.1 s + 1 s real time"}
 
 
 # ----------------------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def profile() -> cbefore.Profile:
-    return _calibrated()
-
-
-@pytest.fixture(scope="module")
-def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    p = tmp_path_factory.mktemp("faults") / "cinego_upq.json"
-    save_profile(profile, p)
-    return p
-
-
 def _offline_alerts(profile: cbefore.Profile, case: Case) -> tuple[list[float], float]:
     """Alert times (flight clock) of the chain streamed clean except for its gaps."""
     flights = case.flights()

@@ -484,6 +484,7 @@ class DaemonCore:
         self._att_stamp_us: int | None = None
         self.vehicle_found_at: float | None = None
         self.link_lost = False
+        self._link_closed = False  # link_lost because the runner saw the connection close
         self.ever_esc = False
         self._last_no_esc_notice = -math.inf
         self._next_hb = now
@@ -523,7 +524,9 @@ class DaemonCore:
         if self.link_lost:
             self.link_lost = False
             out.append(Notice(f"link to autopilot {src} restored"))
-            out.append(Event({"event": "link", "mono": now, "up": True}))
+            if not self._link_closed:  # else the runner logged the reconnect
+                out.append(Event({"event": "link", "mono": now, "up": True}))
+            self._link_closed = False
             if self.requester is not None:
                 self.requester.restart()
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
@@ -559,6 +562,18 @@ class DaemonCore:
                         f"{MAV_RESULT_NAMES.get(res, res)}; the stream may not come"
                     )
                 )
+        return out
+
+    def on_link_closed(self, now: float) -> list[Action]:
+        """The connection itself went away at local ``now`` (TCP reset, serial device gone):
+        degraded/link_lost at once instead of after the gap timer. The runner logs the event
+        and reconnects; the first message from the vehicle afterwards clears it."""
+        out: list[Action] = []
+        if not self.link_lost:
+            self.link_lost = True
+            self._link_closed = True
+            self.counters["link_losses"] += 1
+        self._update_state(now, out)
         return out
 
     def on_timer(self, now: float) -> list[Action]:

@@ -5,7 +5,8 @@ default to loopback: ``udpin:14550``, ``udpin::14550`` and ``udp::14550`` bind 1
 explicit address binds elsewhere (``udpin:0.0.0.0:14550`` binds every interface, and
 :attr:`LinkSpec.warning` says so). :class:`Link` opens the connection with cbefore's dialect
 (ESC_STATUS #291) as component 191 and reads raw bytes without blocking; a TCP link that closes
-raises :class:`LinkClosed` so the runner can reconnect with backoff.
+or a serial device that goes away raises :class:`LinkClosed` so the runner can reconnect with
+backoff.
 """
 
 from __future__ import annotations
@@ -45,8 +46,10 @@ class LinkSpec:
 
     @property
     def reconnects(self) -> bool:
-        """Whether the runner reopens this link when it closes (TCP client)."""
-        return self.kind == "tcp"
+        """Whether the runner reopens this link when it closes or cannot be opened: a TCP
+        client (the peer restarted) and a serial device (a USB adapter re-plugged, or not
+        there yet at boot)."""
+        return self.kind in ("tcp", "serial")
 
 
 def _split_host_port(rest: str, what: str) -> tuple[str, int]:
@@ -159,8 +162,11 @@ class Link:
             return data
         if kind == "serial":
             port = self.conn.port
-            n = max(1, int(getattr(port, "in_waiting", 1)))
-            return bytes(port.read(n))
+            try:
+                n = max(1, int(port.in_waiting))
+                return bytes(port.read(n))
+            except OSError as e:  # serial.SerialException is an OSError: device gone
+                raise LinkClosed(f"serial device: {e}") from e
         raw = self.conn.recv(65536)
         return raw if isinstance(raw, bytes) else bytes(raw, "latin-1") if raw else b""
 

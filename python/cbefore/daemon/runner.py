@@ -3,9 +3,9 @@
 One thread. Each pass waits for the link until the next timer tick (``config.tick_s``), drains
 every datagram/byte chunk that is already there (so the gap timer never fires while data sits in
 the socket), then runs the timer. Received bytes are decoded with pymavlink's parser
-(``robust_parsing``: garbage becomes BAD_DATA and is counted). A TCP link that closes is reopened
-with exponential backoff (0.5 s doubling to 5 s) while the core keeps running its timers (the
-state goes to degraded/link_lost). SIGINT and SIGTERM end the loop; the event log gets a summary
+(``robust_parsing``: garbage becomes BAD_DATA and is counted). A TCP link that closes and a
+serial device that disappears (or is not there yet) are reopened with exponential backoff (0.5 s
+doubling to 5 s) while the core keeps running its timers (the state goes to degraded/link_lost). SIGINT and SIGTERM end the loop; the event log gets a summary
 line, is flushed and synced, and the process exits 0.
 """
 
@@ -161,6 +161,7 @@ class _Runner:
         self.link = None
         _log(f"link closed ({why}); reconnecting in {self.backoff_s:.1f} s")
         self.events.write({"event": "link", "mono": now, "up": False, "why": why})
+        self.execute(self.core.on_link_closed(now))
         self.next_connect = now + self.backoff_s
         self.backoff_s = min(self.backoff_s * 2.0, 5.0)
 

@@ -1,0 +1,295 @@
+"""An impairing byte-stream proxy for the daemon's TCP and serial links.
+
+The fake autopilot serves its MAVLink stream on TCP (``FakeAutopilot(tcp_port=...)``); the
+proxy reads it as a client and hands it to the daemon either on a TCP port the daemon connects
+to (``tcp:127.0.0.1:PORT``) or on a pseudo-terminal (``/dev/pts/N`` behind a stable symlink, the
+daemon's serial path: pyserial, ``in_waiting``, EIO on unplug). Byte streams have no packets,
+so the faults are byte-level, on the flight clock of ``clock()`` (the fake autopilot's):
+
+* always: the stream is cut into chunks of 1..``max_chunk`` bytes at random (frames split
+  across reads, several frames in one read);
+* ``Fault("corrupt", p=...)``  flip one random bit of each byte with probability ``p``;
+* ``Fault("drop", p=..., hi=n)``  drop a run of 1..n bytes at each chunk with probability ``p``
+  (a UART overrun, a serial-to-TCP bridge losing bytes);
+* ``Fault("gap")``            drop every byte in the window (mid-frame at both ends);
+* ``Fault("stall")``          hold everything for the window (a TCP retransmission stall, a
+  blocked USB endpoint), then deliver it in one burst;
+* ``Fault("unplug")``         at the window's start close the daemon's side (TCP: the socket,
+  mid-frame; serial: the pty, whose slave then reads EIO like an unplugged USB adapter), drop
+  the stream for the window, then offer a new connection (TCP: accept again; serial: a new pty
+  behind the same symlink).
+
+Bytes from the daemon go to the autopilot unchanged. :attr:`StreamProxy.counts` counts what
+each fault did (``lost_no_reader``: bytes while the daemon had no connection);
+:attr:`StreamProxy.started` holds (kind, local monotonic time) of each window's first
+activation, the reference for latencies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import select
+import socket
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from fault_proxy import Fault
+
+
+@dataclass
+class ByteWindow:
+    """``fault`` applies while the flight clock is in [t0, t1)."""
+
+    t0: float
+    t1: float
+    fault: Fault
+
+
+class StreamProxy:
+    """Autopilot TCP server -> impaired bytes -> daemon on TCP (``mode="tcp"``) or a pty."""
+
+    def __init__(
+        self,
+        upstream_port: int,
+        windows: list[ByteWindow],
+        clock: Callable[[], float | None],
+        *,
+        mode: str,
+        tmp: Path,
+        seed: int = 0,
+        max_chunk: int = 300,
+    ) -> None:
+        if mode not in ("tcp", "serial"):
+            raise ValueError(mode)
+        self.upstream_port = upstream_port
+        self.windows = windows
+        self.clock = clock
+        self.mode = mode
+        self.rng = random.Random(seed)
+        self.max_chunk = max_chunk
+        self.counts: dict[str, int] = {}
+        self.started: list[tuple[str, float]] = []
+        self._seen: set[int] = set()
+        self.bytes_out = 0
+        self._stop = threading.Event()
+        self._up: socket.socket | None = None
+        self._held = bytearray()
+        self._unplugged_window: ByteWindow | None = None
+        # daemon side
+        self._listen: socket.socket | None = None
+        self._down: socket.socket | None = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self.device = tmp / "ttyCBEFORE0"
+        if mode == "tcp":
+            srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            srv.bind(("127.0.0.1", 0))
+            srv.listen(1)
+            self._listen = srv
+        else:
+            self._new_pty()
+        self._thread = threading.Thread(target=self._run, name="stream-proxy", daemon=True)
+
+    @property
+    def connect(self) -> str:
+        """The daemon's ``--connect``."""
+        if self.mode == "tcp":
+            assert self._listen is not None
+            return f"tcp:127.0.0.1:{self._listen.getsockname()[1]}"
+        return f"serial:{self.device},921600"
+
+    def start(self) -> StreamProxy:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self._close_down()
+        for s in (self._up, self._listen):
+            if s is not None:
+                s.close()
+
+    # ---------------------------------------------------------------- daemon side
+    def _new_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line discipline before pyserial configures it
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        tmp_link = self.device.with_suffix(".new")
+        with contextlib.suppress(FileNotFoundError):
+            tmp_link.unlink()
+        tmp_link.symlink_to(os.ttyname(slave))
+        tmp_link.replace(self.device)
+
+    def _close_down(self) -> None:
+        if self._down is not None:
+            self._down.close()
+            self._down = None
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = None
+
+    def _down_ready(self) -> bool:
+        return self._down is not None or self._master is not None
+
+    def _write_down(self, data: bytes) -> None:
+        try:
+            if self._down is not None:
+                self._down.sendall(data)
+            elif self._master is not None:
+                view = memoryview(data)
+                while view:
+                    try:
+                        n = os.write(self._master, view)
+                    except BlockingIOError:
+                        # nobody reads the device (daemon not (re)opened yet): a UART's
+                        # bytes are lost the same way
+                        self._inc("pty_full_bytes", len(view))
+                        break
+                    view = view[n:]
+            else:
+                return
+            self.bytes_out += len(data)
+        except OSError:
+            self._inc("write_error")
+
+    # --------------------------------------------------------------------- faults
+    def _inc(self, k: str, n: int = 1) -> None:
+        self.counts[k] = self.counts.get(k, 0) + n
+
+    def _active(self, t: float | None) -> list[Fault]:
+        if t is None:
+            return []
+        out = []
+        for i, w in enumerate(self.windows):
+            if w.t0 <= t < w.t1:
+                out.append(w.fault)
+                if i not in self._seen:
+                    self._seen.add(i)
+                    self.started.append((w.fault.kind, time.monotonic()))
+        return out
+
+    def _unplug_check(self, t: float | None) -> None:
+        w = self._unplugged_window
+        if w is not None:
+            if t is not None and t >= w.t1:
+                self._unplugged_window = None
+                if self.mode == "serial":
+                    self._new_pty()
+            return
+        if t is None:
+            return
+        for w in self.windows:
+            if w.fault.kind == "unplug" and w.t0 <= t < w.t1 and w not in self._done_unplugs:
+                self._done_unplugs.append(w)
+                self._unplugged_window = w
+                if self.mode == "tcp" and self._down is not None:
+                    # RST, not FIN (linger 0); the last chunk sent usually ended mid-frame
+                    self._down.setsockopt(
+                        socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00"
+                    )
+                self._close_down()
+                self._inc("unplug")
+                return
+
+    def _impair(self, data: bytes, faults: list[Fault]) -> bytes:
+        out = bytearray(data)
+        for f in faults:
+            if f.kind == "corrupt":
+                for i in range(len(out)):
+                    if self.rng.random() < f.p:
+                        out[i] ^= 1 << self.rng.randrange(8)
+                        self._inc("corrupt")
+            elif f.kind == "drop" and out and self.rng.random() < f.p:
+                n = self.rng.randint(1, max(1, int(f.hi)))
+                i = self.rng.randrange(len(out))
+                del out[i : i + n]
+                self._inc("drop", 1)
+        return bytes(out)
+
+    # ----------------------------------------------------------------------- loop
+    def _run(self) -> None:
+        self._done_unplugs: list[ByteWindow] = []
+        up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=5.0)
+        up.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        up.setblocking(False)
+        self._up = up
+        while not self._stop.is_set():
+            t = self.clock()
+            self._unplug_check(t)
+            rd: list[int] = [up.fileno()]
+            if self._listen is not None and self._down is None and self._unplugged_window is None:
+                rd.append(self._listen.fileno())
+            if self._down is not None:
+                rd.append(self._down.fileno())
+            if self._master is not None:
+                rd.append(self._master)
+            ready, _, _ = select.select(rd, [], [], 0.005)
+            for fd in ready:
+                if self._listen is not None and fd == self._listen.fileno():
+                    conn, _ = self._listen.accept()
+                    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                    self._down = conn
+                elif fd == up.fileno():
+                    self._from_autopilot(up)
+                else:
+                    self._from_daemon(fd, up)
+            faults = self._active(self.clock())
+            if self._held and not any(f.kind == "stall" for f in faults):
+                self._inc("stall_burst_bytes", len(self._held))
+                self._send_chunks(bytes(self._held))
+                self._held.clear()
+
+    def _from_autopilot(self, up: socket.socket) -> None:
+        try:
+            data = up.recv(65536)
+        except BlockingIOError:
+            return
+        if not data:
+            self._stop.set()
+            return
+        faults = self._active(self.clock())
+        if self._unplugged_window is not None or not self._down_ready():
+            self._inc("lost_no_reader", len(data))
+            return
+        if any(f.kind == "gap" for f in faults):
+            self._inc("gap_bytes", len(data))
+            return
+        if any(f.kind == "stall" for f in faults):
+            self._held += data
+            return
+        self._send_chunks(self._impair(data, faults))
+
+    def _send_chunks(self, data: bytes) -> None:
+        i = 0
+        while i < len(data):
+            n = self.rng.randint(1, self.max_chunk)
+            self._write_down(data[i : i + n])
+            i += n
+
+    def _from_daemon(self, fd: int, up: socket.socket) -> None:
+        try:
+            if self._down is not None and fd == self._down.fileno():
+                data = self._down.recv(65536)
+                if not data:
+                    self._down.close()
+                    self._down = None
+                    return
+            else:
+                data = os.read(fd, 65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:  # EIO: the daemon closed its side of the pty
+            return
+        with contextlib.suppress(OSError):
+            up.sendall(data)
