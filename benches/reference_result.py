@@ -156,7 +156,7 @@ def sitl_part(data: Path, out: Path, jobs: int) -> None:
         loc = log.loc_time_s()
         flights.append(
             {
-                "file": str(f),
+                "file": f.name,  # relative to --data-root
                 "labels": {
                     "scenario": "gain-change" if start_log is not None else "nominal",
                     "loc_time_s": None if loc is None else round(loc, 3),
@@ -186,7 +186,8 @@ def sitl_part(data: Path, out: Path, jobs: int) -> None:
             "--name", f"sitl 200 Hz {sk} assumed-LOC"])  # fmt: skip
         name_calibration_flights(p, [sitl / SITL_CALIBRATION])
         prof_args += ["--profile", f"{sk} assumed={p}"]
-    sh(["cbefore", "evaluate", str(manifest), *prof_args, "--baselines", "--jobs", str(jobs),
+    sh(["cbefore", "evaluate", str(manifest), "--data-root", str(sitl), *prof_args,
+        "--baselines", "--jobs", str(jobs),
         "--per-flight", str(out / "sitl_per_flight.csv"),
         "--markdown", str(out / "sitl_table.md"), "--no-progress"],
        stdout=out / "sitl_evaluate.txt")  # fmt: skip

@@ -770,3 +770,25 @@ class ImpairingProxy:
                     self._forward(data)
                 elif self.client is not None:
                     self.front.sendto(data, self.client)
+
+
+def test_signing_key_sources(tmp_path: Path) -> None:
+    from cbefore.commands.monitor import load_signing_key
+
+    key = bytes(range(32))
+    assert load_signing_key(key.hex(), None) == key
+    assert load_signing_key(None, None) is None
+    hex_file = tmp_path / "key.hex"
+    hex_file.write_text(key.hex().upper() + "\n", encoding="ascii")
+    assert load_signing_key(None, str(hex_file)) == key
+    raw_file = tmp_path / "key.bin"
+    raw_file.write_bytes(key)
+    assert load_signing_key(None, str(raw_file)) == key
+    for bad in (b"", b"abc", key + b"\x00", b"0" * 10_000_000):
+        raw_file.write_bytes(bad)
+        with pytest.raises(ConfigError, match="expected 64 hex digits"):
+            load_signing_key(None, str(raw_file))
+    with pytest.raises(ConfigError, match="64 hex digits"):
+        load_signing_key("zz" * 32, None)
+    with pytest.raises(ConfigError, match="No such file"):
+        load_signing_key(None, str(tmp_path / "missing"))

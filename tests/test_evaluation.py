@@ -286,9 +286,45 @@ def test_find_flights_folder_and_manifest(crafted: dict[str, Path], tmp_path: Pa
         ),
         encoding="utf-8",
     )
-    (spec,) = find_flights(man)
+    # an absolute path outside the manifest's folder is refused unless under --data-root
+    with pytest.raises(ConfigError, match="outside"):
+        find_flights(man)
+    (spec,) = find_flights(man, data_root=crafted["dir"])
     (f,) = load_flight_file(spec)
     assert f.category == "flyaway" and f.labels.source == "manifest"
+
+
+def test_manifest_files_stay_inside_the_folder_given(
+    crafted: dict[str, Path], tmp_path: Path
+) -> None:
+    d = tmp_path
+    inside = d / "sub"
+    inside.mkdir()
+    for name in ("x_nominal_0001.csv", "x_nominal_0002.csv"):
+        (d / name).write_bytes((crafted["dir"] / name).read_bytes())
+    (inside / "ok.csv").write_bytes((d / "x_nominal_0001.csv").read_bytes())
+    (inside / "escape.csv").symlink_to(d / "x_nominal_0002.csv")
+
+    def manifest(*files: str) -> Path:
+        m = inside / "manifest.json"
+        m.write_text(json.dumps({"flights": [{"file": f} for f in files]}), encoding="utf-8")
+        return m
+
+    (spec,) = find_flights(manifest("ok.csv"))
+    assert spec.path == str((inside / "ok.csv").resolve())
+    for bad in (
+        "../x_nominal_0001.csv",
+        str(d / "x_nominal_0001.csv"),
+        "escape.csv",
+        "/etc/passwd",
+    ):
+        with pytest.raises(ConfigError, match="outside"):
+            find_flights(manifest(bad))
+    # the user widens the root explicitly
+    (spec,) = find_flights(manifest("x_nominal_0001.csv"), data_root=d)
+    assert Path(spec.path) == (d / "x_nominal_0001.csv").resolve()
+    with pytest.raises(ConfigError, match="not a folder"):
+        find_flights(manifest("ok.csv"), data_root=d / "nope")
 
 
 @pytest.mark.parametrize(

@@ -187,6 +187,19 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
     rc.max_gap_s = b.pick(&[0.05, 1.0 / rate, 0.2, 0.011, 2.0]);
     rc.min_rate_fraction = b.pick(&[0.9, 0.01, 10.0, 0.5]);
     rc.rate_window_s = b.pick(&[1.0, 0.1, 10.0]);
+    // The rate check's drop window and hysteresis are derived from the picks above rather
+    // than read from the input, so that older corpus and regression inputs decode as before.
+    rc.drop_window_s = if rc.rate_window_s == 0.1 { 0.02 } else { 0.1 };
+    (
+        rc.drop_rate_fraction,
+        rc.resume_rate_fraction,
+        rc.resume_hold_s,
+    ) = match rc.min_rate_fraction {
+        f if f == 0.01 => (0.01, 0.01, 0.0),
+        f if f == 10.0 => (0.6, 10.0, 10.0),
+        f if f == 0.5 => (0.5, 0.5, 0.0),
+        _ => (0.6, 0.92, 0.5),
+    };
     if rc.validate().is_err() {
         return None;
     }
@@ -422,11 +435,10 @@ fn stream_image(s: &StreamMonitor) -> Vec<u8> {
     let mut v = s.monitor().to_state_bytes().expect("monitor state");
     let r = s.resampler();
     v.extend(r.last_time().map_or(1u64, f64::to_bits).to_le_bytes());
-    v.extend(
-        r.measured_rate_hz()
-            .map_or(1u64, f64::to_bits)
-            .to_le_bytes(),
-    );
+    for rate in [r.measured_rate_hz(), r.recent_rate_hz()] {
+        v.extend(rate.map_or(1u64, f64::to_bits).to_le_bytes());
+    }
+    v.push(u8::from(r.is_too_slow()));
     v.extend(postcard::to_allocvec(&(r.stats(), s.health())).expect("serialises"));
     v
 }

@@ -45,6 +45,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("dataset", metavar="DATASET", help="folder of flight logs or manifest.json")
     p.add_argument(
+        "--data-root",
+        metavar="DIR",
+        help="folder a manifest's files are relative to and must lie in (default: its own)",
+    )
+    p.add_argument(
         "--profile",
         action="append",
         required=True,
@@ -114,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         default_lead_s=args.default_lead_s,
         resample=args.method,
     )
-    specs = find_flights(args.dataset)
+    specs = find_flights(args.dataset, args.data_root)
     bar = tqdm(
         total=len(specs),
         unit="file",

@@ -152,7 +152,8 @@ def load_signing_key(hex_key: str | None, key_file: str | None) -> bytes | None:
         return bytes.fromhex(hex_key.strip())
     if key_file is not None:
         try:
-            raw = Path(key_file).read_bytes()
+            with Path(key_file).open("rb") as fh:
+                raw = fh.read(257)  # a key is 32 bytes or 64 hex digits: never read more
         except OSError as e:
             raise ConfigError(f"--signing-key-file {key_file}: {e.strerror}") from e
         text = raw.strip()

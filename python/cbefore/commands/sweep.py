@@ -50,6 +50,11 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("dataset", metavar="DATASET", help="folder of flight logs or manifest.json")
+    p.add_argument(
+        "--data-root",
+        metavar="DIR",
+        help="folder a manifest's files are relative to and must lie in (default: its own)",
+    )
     p.add_argument("--preset", required=True, choices=cbefore.PRESETS, help="paper preset")
     p.add_argument("--layout", required=True, choices=cbefore.BUILTIN_LAYOUTS, help="motor layout")
     p.add_argument("--rate", type=float, help="profile rate, Hz (rescales the preset's windows)")
@@ -168,9 +173,9 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}; allowed: >= 1")
     grid = parse_grid(args)
-    specs = find_flights(args.dataset)
+    specs = find_flights(args.dataset, args.data_root)
     if args.calibration:
-        cal = find_flights(args.calibration)
+        cal = find_flights(args.calibration, args.data_root)
         ev = specs
         names = {Path(s.path).resolve() for s in cal}
         overlap = [s.name for s in ev if Path(s.path).resolve() in names]

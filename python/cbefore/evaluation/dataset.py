@@ -87,7 +87,20 @@ def _opt_num(d: dict[str, Any], key: str, where: str) -> float | None:
     return float(v)
 
 
-def _from_manifest(path: Path) -> list[FlightSpec]:
+def _contained(f: Path, root: Path, where: str) -> Path:
+    """``f`` (relative to ``root``, or absolute) resolved, refused when it leaves ``root``:
+    a manifest names files, and a data set handed on must not read beyond what its user gave
+    (``..``, absolute paths, symlinks out of the folder)."""
+    full = (root / f).resolve()
+    if not full.is_relative_to(root.resolve()):
+        raise ConfigError(
+            f"{where}: `{f}` is outside {root}; manifest files must lie in the manifest's "
+            "folder (or under the --data-root given)"
+        )
+    return full
+
+
+def _from_manifest(path: Path, data_root: Path | None = None) -> list[FlightSpec]:
     try:
         if path.stat().st_size > MAX_MANIFEST_BYTES:
             raise ConfigError(f"{path}: manifest is too large")
@@ -97,14 +110,13 @@ def _from_manifest(path: Path) -> list[FlightSpec]:
     flights = doc.get("flights") if isinstance(doc, dict) else None
     if not isinstance(flights, list):
         raise ConfigError(f"{path}: manifest has no `flights` list")
-    base = path.parent
+    base = data_root if data_root is not None else path.parent
     specs: list[FlightSpec] = []
     for i, entry in enumerate(flights):
         where = f"{path}: flights[{i}]"
         if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
             raise ConfigError(f"{where}: needs a `file` string")
-        f = Path(entry["file"])
-        full = f if f.is_absolute() else base / f
+        full = _contained(Path(entry["file"]), base, where)
         labels = entry.get("labels")
         if labels is not None:
             if not isinstance(labels, dict):
@@ -124,17 +136,27 @@ def _from_manifest(path: Path) -> list[FlightSpec]:
     return specs
 
 
-def find_flights(dataset: str | os.PathLike[str]) -> list[FlightSpec]:
-    """The flight files of ``dataset`` (a folder or a manifest.json), in a stable order."""
+def find_flights(
+    dataset: str | os.PathLike[str], data_root: str | os.PathLike[str] | None = None
+) -> list[FlightSpec]:
+    """The flight files of ``dataset`` (a folder or a manifest.json), in a stable order.
+
+    A manifest's ``file`` entries resolve against its own folder, or ``data_root`` when given,
+    and may not leave it (:class:`ConfigError`)."""
     p = Path(dataset)
     if not p.exists():
         raise ConfigError(f"data set {p} does not exist")
+    root = None
+    if data_root is not None:
+        root = Path(data_root)
+        if not root.is_dir():
+            raise ConfigError(f"--data-root {root} is not a folder")
     if p.is_file():
         if p.suffix.lower() == ".json":
-            return _from_manifest(p)
+            return _from_manifest(p, root)
         return [FlightSpec(path=str(p))]
     if (p / "manifest.json").is_file():
-        return _from_manifest(p / "manifest.json")
+        return _from_manifest(p / "manifest.json", root)
     files = sorted(
         f
         for f in p.iterdir()
