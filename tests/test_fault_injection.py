@@ -446,11 +446,11 @@ def _rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int]) -> float
 @pytest.mark.parametrize(
     ("keep", "bound_s"),
     [
-        # 500 -> 200 Hz: the 0.1 s drop window falls below 0.6 x 500 Hz after
-        # (1 - 0.6) x 50 / (500 - 200) s = 67 ms
-        ((2, 5), 50 * 0.4 / 300),
-        # 500 -> 250 Hz: 0.4 x 50 / 250 = 80 ms
-        ((1, 2), 50 * 0.4 / 250),
+        # 500 -> 200 Hz: the 0.1 s drop window falls below 0.75 x 500 Hz after
+        # (1 - 0.75) x 50 / (500 - 200) s = 42 ms
+        ((2, 5), 50 * 0.25 / 300),
+        # 500 -> 250 Hz: 0.25 x 50 / 250 = 50 ms
+        ((1, 2), 50 * 0.25 / 250),
         # 500 -> 400 Hz is above the drop threshold: the 1 s window catches it after
         # (500 - 450) / (500 - 400) s = 0.5 s
         ((4, 5), 50 / 100),

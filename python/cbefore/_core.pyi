@@ -209,7 +209,7 @@ class StreamMonitor:
         min_rate_fraction: float = 0.9,
         rate_window_s: float = 1.0,
         drop_window_s: float = 0.1,
-        drop_rate_fraction: float = 0.6,
+        drop_rate_fraction: float = 0.75,
         resume_rate_fraction: float = 0.92,
         resume_hold_s: float = 0.5,
     ) -> StreamMonitor: ...

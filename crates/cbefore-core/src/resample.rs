@@ -17,9 +17,9 @@
 //!   15 % already causes false alarms on the simulator: `benches/loss_tolerance.py`). Two
 //!   estimates of the input rate, PX4-FailureDetector style (trip fast, clear slowly):
 //!   - *sustained*: over the last `rate_window_s` (1 s), below `min_rate_fraction` (0.9);
-//!   - *drop*: over the last `drop_window_s` (0.1 s), below `drop_rate_fraction` (0.6), so
-//!     that a rate drop to <= 300 Hz of 500 Hz is refused within 100 ms, while random loss of
-//!     10 % (45 +- 2 samples per 50) never trips it.
+//!   - *drop*: over the last `drop_window_s` (0.1 s), below `drop_rate_fraction` (0.75), so
+//!     that a rate drop to <= 375 Hz of 500 Hz is refused within 100 ms, while random loss of
+//!     5 % (47.5 +- 1.5 samples per 50) or a burst of 10 lost samples never trips it.
 //!
 //!   Either trips the state at once; it clears only after both estimates have stayed at or
 //!   above `resume_rate_fraction` (0.92) and `drop_rate_fraction` for `resume_hold_s` (0.5 s),
@@ -62,7 +62,7 @@ pub struct ResamplerConfig {
     #[serde(default = "default_drop_window_s")]
     pub drop_window_s: f64,
     /// Least rate over `drop_window_s`, as a fraction of `rate_hz`.
-    /// (0, `min_rate_fraction`], default 0.6.
+    /// (0, `min_rate_fraction`], default 0.75.
     #[serde(default = "default_drop_rate_fraction")]
     pub drop_rate_fraction: f64,
     /// Rate over `rate_window_s` needed to leave the too-slow state, as a fraction of
@@ -79,7 +79,7 @@ fn default_drop_window_s() -> f64 {
     0.1
 }
 fn default_drop_rate_fraction() -> f64 {
-    0.6
+    0.75
 }
 fn default_resume_rate_fraction() -> f64 {
     0.92
@@ -587,8 +587,8 @@ mod tests {
         let (enter, exit) = run_500(8.0, |k, t| !(3.0..5.0).contains(&t) || (k * 2) % 5 < 2);
         assert_eq!(enter.len(), 1, "{enter:?}");
         let latency = enter[0] - 3.0;
-        // over the 0.1 s drop window: 50 samples fall below 30 after 0.4 * 50 / 300 s
-        assert!(latency > 0.05 && latency < 0.075, "latency {latency}");
+        // over the 0.1 s drop window: 50 samples fall below 37.5 after 0.25 * 50 / 300 s
+        assert!(latency > 0.035 && latency < 0.05, "latency {latency}");
         assert_eq!(exit.len(), 1, "{exit:?}");
         // the 1 s window needs ~(460 - 200) / 300 s to come back, then the 0.5 s hold
         assert!(
@@ -617,12 +617,76 @@ mod tests {
 
     #[test]
     fn sustained_mild_loss_is_refused_by_the_long_window() {
-        // 20 % loss never trips the drop window (40 of 50 samples) but is too slow.
+        // 20 % loss rarely trips the drop window (40 +- 3 of 50 samples) but is too slow.
         let mut u = rng(3);
         let (enter, exit) = run_500(10.0, |k, _| k == 0 || u() >= 0.2);
         assert_eq!(enter.len(), 1);
         assert!(enter[0] < 1.0, "{enter:?}");
         assert!(exit.is_empty(), "{exit:?}");
+    }
+
+    /// Too-slow entries of a 500 Hz stream that loses sample `k` when `lost(k)`.
+    fn trips(cfg: ResamplerConfig, n: u64, mut lost: impl FnMut(u64) -> bool) -> usize {
+        let mut r = Resampler::new(cfg, 1).unwrap();
+        let (mut count, mut slow) = (0, false);
+        for k in 0..n {
+            if k > 0 && lost(k) {
+                continue;
+            }
+            let s = r.push(k as f64 / 500.0, &[0.0], |_, _| {}).unwrap() == PushOutcome::TooSlow;
+            count += usize::from(s && !slow);
+            slow = s;
+        }
+        count
+    }
+
+    /// The measurement behind the default `drop_rate_fraction` (docs/reliability.md F4):
+    /// `cargo test -p cbefore-core --release --lib resample -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a measurement (prints a table), ~10 s in release"]
+    fn rate_check_tradeoff() {
+        extern crate std;
+        for f in [0.6, 0.75, 0.8] {
+            let cfg = ResamplerConfig {
+                drop_rate_fraction: f,
+                ..ResamplerConfig::new(500.0)
+            };
+            let iid: Vec<usize> = [0.03, 0.04, 0.05]
+                .iter()
+                .map(|&p| {
+                    let mut u = rng(11 + (p * 1000.0) as u64);
+                    trips(cfg, 300_000, |_| u() < p)
+                })
+                .collect();
+            let bursts: Vec<usize> = [10, 15]
+                .iter()
+                .map(|&b| trips(cfg, 30_000, |k| (250..250 + b).contains(&(k % 500))))
+                .collect();
+            let mut lat = |p: f64| {
+                let mut v: Vec<f64> = (0..200u64)
+                    .filter_map(|trial| {
+                        let mut r = Resampler::new(cfg, 1).unwrap();
+                        let mut u = rng(1000 + trial);
+                        (0..5000u64).find_map(|k| {
+                            let t = k as f64 / 500.0;
+                            if t >= 3.0 && u() < p {
+                                return None;
+                            }
+                            let o = r.push(t, &[0.0], |_, _| {}).unwrap();
+                            (o == PushOutcome::TooSlow).then_some((t - 3.0) * 1e3)
+                        })
+                    })
+                    .collect();
+                v.sort_by(f64::total_cmp);
+                (v[v.len() / 2], v[v.len() * 95 / 100], v[v.len() - 1])
+            };
+            let (a, b, c) = lat(0.3);
+            let (d, _, e) = lat(0.5);
+            std::println!(
+                "| {f} | {} / {} / {} trips in 600 s | {} / {} trips in 60 s | {a:.0} / {b:.0} / {c:.0} ms | {d:.0} / {e:.0} ms |",
+                iid[0], iid[1], iid[2], bursts[0], bursts[1]
+            );
+        }
     }
 
     #[test]

@@ -466,7 +466,7 @@ impl StreamMonitor {
     #[new]
     #[pyo3(signature = (
         profile, *, method="linear", max_gap_s=0.05, min_rate_fraction=0.9, rate_window_s=1.0,
-        drop_window_s=0.1, drop_rate_fraction=0.6, resume_rate_fraction=0.92, resume_hold_s=0.5,
+        drop_window_s=0.1, drop_rate_fraction=0.75, resume_rate_fraction=0.92, resume_hold_s=0.5,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
