@@ -13,12 +13,10 @@ from __future__ import annotations
 import json
 import os
 import random
-import select
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -50,6 +48,7 @@ from cbefore.sources.mavlink import load_dialect
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
+from fault_proxy import Fault, FaultProxy, Window
 
 LAYOUT = "betaflight-quadx"
 LATE_MANOEUVRE = {"manoeuvre_start_s": 8.0}
@@ -428,14 +427,21 @@ def test_gap_loss_dup_reorder_corrupt_and_intruder(
 ) -> None:
     flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
     daemon_port = free_udp_port()
-    proxy = ImpairingProxy(("127.0.0.1", daemon_port), seed=3)
+    everywhere = (0.0, 1e9)
+    windows = [
+        Window(3.0, 3.6, Fault("gap")),  # flight seconds: 300 ms of local silence at 2x
+        Window(*everywhere, Fault("drop", p=0.02)),
+        Window(*everywhere, Fault("dup", p=0.02)),
+        Window(*everywhere, Fault("reorder", p=0.02)),
+        Window(*everywhere, Fault("corrupt", p=0.01)),
+    ]
+    proxy = FaultProxy(("127.0.0.1", daemon_port), windows, seed=3)
     d = daemons(
         f"udpin:127.0.0.1:{daemon_port}", "--profile", str(profile_file), "--target-system", "1"
     )
     speed = 2.0
     fake = FakeAutopilot([flight], target=proxy.address, speed=speed)
-    proxy.flight_time = fake.flight_time
-    proxy.gap = (3.0, 3.6)  # flight seconds: 300 ms of local silence at 2x
+    proxy.source = fake
     proxy.start()
     intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other = FakeAutopilot(
@@ -456,10 +462,10 @@ def test_gap_loss_dup_reorder_corrupt_and_intruder(
         proxy.stop()
         intruder.close()
     assert d.stop() == 0
-    assert proxy.counts["dropped"] > 0 and proxy.counts["duplicated"] > 0
-    assert proxy.counts["reordered"] > 0 and proxy.counts["corrupted"] > 0
+    assert proxy.counts["drop"] > 0 and proxy.counts["dup"] > 0
+    assert proxy.counts["reorder"] > 0 and proxy.counts["corrupt"] > 0
     states = d.states()
-    gap_start = proxy.gap_started_mono
+    gap_start = windows[0].first_mono
     assert gap_start is not None
     deg = [e for e in states if e["state"] == "degraded" and e["mono"] > gap_start - 0.01]
     assert deg and deg[0]["reason"] == "gap" and deg[0]["mono"] - gap_start < 0.1, deg[:1]
@@ -688,88 +694,6 @@ def test_memory_flat_over_long_accelerated_run(
     print(f"RSS after warm-up {min(warm[:5]) / 1024:.1f} MB, growth {growth_mb:.2f} MB")
     assert growth_mb < 3.0, samples
     assert d.events()[-1]["counters"]["vectors"] > 30_000
-
-
-# --------------------------------------------------------------------------- the proxy
-class ImpairingProxy:
-    """UDP proxy autopilot -> daemon that drops, duplicates, reorders and corrupts packets
-    and cuts the link for ``gap`` (flight seconds); replies go back unchanged."""
-
-    def __init__(self, daemon: tuple[str, int], seed: int = 0, p: float = 0.02) -> None:
-        self.daemon = daemon
-        self.rng = random.Random(seed)
-        self.p = p
-        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.front.bind(("127.0.0.1", 0))
-        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.back.bind(("127.0.0.1", 0))
-        self.client: tuple[str, int] | None = None
-        self.gap: tuple[float, float] | None = None
-        self.flight_time: Callable[[float], float | None] = lambda mono: None
-        self.gap_started_mono: float | None = None
-        self.counts = dict.fromkeys(("dropped", "duplicated", "reordered", "corrupted"), 0)
-        self._held: bytes | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    @property
-    def address(self) -> tuple[str, int]:
-        a = self.front.getsockname()
-        return str(a[0]), int(a[1])
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.front.close()
-        self.back.close()
-
-    def _forward(self, data: bytes) -> None:
-        now = time.monotonic()
-        ft = self.flight_time(now)
-        if self.gap is not None and ft is not None and self.gap[0] <= ft < self.gap[1]:
-            if self.gap_started_mono is None:
-                self.gap_started_mono = now
-            return
-        r = self.rng.random()
-        p = self.p
-        out = [data]
-        if r < p:
-            self.counts["dropped"] += 1
-            return
-        if r < 2 * p:
-            self.counts["duplicated"] += 1
-            out = [data, data]
-        elif r < 3 * p and self._held is None:
-            self.counts["reordered"] += 1
-            self._held = data
-            return
-        elif r < 3.5 * p and len(data) > 12:
-            self.counts["corrupted"] += 1
-            b = bytearray(data)
-            b[self.rng.randrange(10, len(b))] ^= 0x5A
-            out = [bytes(b)]
-        for pkt in out:
-            self.back.sendto(pkt, self.daemon)
-        if self._held is not None and out[0] is not self._held:
-            self.back.sendto(self._held, self.daemon)
-            self._held = None
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            ready, _, _ = select.select([self.front, self.back], [], [], 0.05)
-            for s in ready:
-                try:
-                    data, addr = s.recvfrom(65536)
-                except OSError:
-                    continue
-                if s is self.front:
-                    self.client = addr
-                    self._forward(data)
-                elif self.client is not None:
-                    self.front.sendto(data, self.client)
 
 
 def test_signing_key_sources(tmp_path: Path) -> None:
