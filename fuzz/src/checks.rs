@@ -190,15 +190,19 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
     // The rate check's drop window and hysteresis are derived from the picks above rather
     // than read from the input, so that older corpus and regression inputs decode as before.
     rc.drop_window_s = if rc.rate_window_s == 0.1 { 0.02 } else { 0.1 };
+    let m = rc.min_rate_fraction;
     (
         rc.drop_rate_fraction,
         rc.resume_rate_fraction,
         rc.resume_hold_s,
-    ) = match rc.min_rate_fraction {
-        f if f == 0.01 => (0.01, 0.01, 0.0),
-        f if f == 10.0 => (0.6, 10.0, 10.0),
-        f if f == 0.5 => (0.5, 0.5, 0.0),
-        _ => (0.6, 0.92, 0.5),
+    ) = if m == 0.01 {
+        (0.01, 0.01, 0.0)
+    } else if m == 10.0 {
+        (0.75, 10.0, 10.0) // once too slow, never clears
+    } else if m == 0.5 {
+        (0.5, 0.5, 0.0)
+    } else {
+        (0.75, 0.92, 0.5)
     };
     if rc.validate().is_err() {
         return None;

@@ -662,7 +662,7 @@ mod tests {
                 .iter()
                 .map(|&b| trips(cfg, 30_000, |k| (250..250 + b).contains(&(k % 500))))
                 .collect();
-            let mut lat = |p: f64| {
+            let lat = |p: f64| {
                 let mut v: Vec<f64> = (0..200u64)
                     .filter_map(|trial| {
                         let mut r = Resampler::new(cfg, 1).unwrap();
