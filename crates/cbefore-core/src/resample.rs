@@ -204,8 +204,9 @@ const RATE_RING: usize = 8192;
 /// Grid times this close after a sample (1 ns) are emitted at that sample.
 pub const GRID_TOLERANCE_S: f64 = 1e-9;
 
-/// The resampler's state. Values per sample: `channels`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The resampler's state. Values per sample: `channels`. Not serialisable on purpose: its
+/// fields are consistent by construction only (a deserialised one would skip validation).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Resampler {
     config: ResamplerConfig,
     channels: usize,
