@@ -716,3 +716,24 @@ def test_signing_key_sources(tmp_path: Path) -> None:
         load_signing_key("zz" * 32, None)
     with pytest.raises(ConfigError, match="No such file"):
         load_signing_key(None, str(tmp_path / "missing"))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--tick-ms", "0"], "--tick-ms must be 1..50"),
+        (["--udp-rcvbuf", "100"], "--udp-rcvbuf must be 4096"),
+        (["--link-timeout", "0"], "must be positive"),
+        (["--require-signed"], "--require-signed needs"),
+        (["--signing-link-id", "300"], "--signing-link-id must be 0..255"),
+        (["--connect", "bogus"], "expected udpin:HOST:PORT"),
+    ],
+)
+def test_monitor_rejects_bad_options_before_starting(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cbefore.cli import main
+
+    code = main(["monitor", "--preset", "cinego", "--layout", "px4-quadx", *args])
+    assert code == 3
+    assert message in capsys.readouterr().err

@@ -44,6 +44,7 @@ import pytest
 
 import cbefore
 from cbefore.daemon import DaemonConfig, DaemonCore, Event
+from cbefore.daemon.link import UDP_RCVBUF_BYTES
 from cbefore.sim import Flight, simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -103,7 +104,8 @@ class Case:
     degraded: str | None = None  # reason expected in every fault window
     speed: float = SPEED
     long_chain: bool = False  # nominal, nominal, LOC (the 10 s gap)
-    mode: str = "proxy"  # proxy | restart | foreign
+    mode: str = "proxy"  # proxy | restart | foreign | freeze
+    daemon_args: tuple[str, ...] = ()
 
     def flights(self) -> list[Flight]:
         if self.long_chain:
@@ -152,7 +154,15 @@ CASES = [
     Case("rate 500->200->500 Hz", _both(Fault("rate", keep=(2, 5)), (3.0, 6.0)), "too_slow"),
     Case("autopilot restart", mode="restart", degraded="gap"),
     Case("foreign system id 7", mode="foreign"),
+    Case("daemon frozen 0.1 s and 0.5 s (SIGSTOP)", mode="freeze"),
+    Case(
+        "daemon frozen, 64 kB receive buffer",
+        mode="freeze",
+        daemon_args=("--udp-rcvbuf", "65536"),
+    ),
 ]
+#: (flight time at which to freeze the daemon, local seconds frozen)
+FREEZES = [(3.0, 0.1), (7.0, 0.5)]
 SLOW = {"gaps 0.1 s + 1 s real time"}
 
 
@@ -300,7 +310,7 @@ def _stream(
     daemons: Callable[..., Daemon], profile_file: Path, case: Case
 ) -> tuple[Daemon, FakeAutopilot, list[Flight], list[Window], float, dict[str, Any]]:
     port = free_udp_port()
-    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file))
+    d = daemons(f"udpin:127.0.0.1:{port}", "--profile", str(profile_file), *case.daemon_args)
     flights = case.flights()
     windows = case.windows(flights)
     proxy = FaultProxy(("127.0.0.1", port), windows, seed=7)
@@ -344,6 +354,16 @@ def _stream(
             assert intruder.stdin is not None
             intruder.stdin.write("go\n")
             intruder.stdin.flush()
+        if case.mode == "freeze":
+            # a CPU-starved or swapped-out daemon: the kernel queues (and, once its socket
+            # buffer is full, drops) datagrams meanwhile
+            extra["freezes"] = []
+            for at, dur in FREEZES:
+                wait_for(lambda at=at: (fake.flight_time(time.monotonic()) or 0.0) > at, 60, "t")
+                d.proc.send_signal(signal.SIGSTOP)
+                time.sleep(dur)
+                d.proc.send_signal(signal.SIGCONT)
+                extra["freezes"].append((dur, time.monotonic()))
         wait_for(fake.finished_stream.is_set, total / case.speed + 60, "the stream to finish")
         time.sleep(0.3)
         assert d.proc.poll() is None, "the daemon died"
@@ -407,6 +427,34 @@ def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, 
             {"reason": "gap", "local_ms": (deg[0]["mono"] - deg[0]["recv_mono"]) * 1e3}
         ]
         assert res["degraded"][0]["local_ms"] < 100.0
+    if case.mode == "freeze":
+        events = d.events()
+        states = [e for e in events if e["event"] == "state"]
+        rcvbuf = next(e.get("rcvbuf", 0) for e in events if e["event"] == "link" and e["up"])
+        res["rcvbuf"] = rcvbuf
+        res["freezes"] = []
+        for dur, cont in extra["freezes"]:
+            # what the daemon said within 0.2 s of waking up (local ms after SIGCONT)
+            woke = [
+                (e["state"], e["reason"], round((e["mono"] - cont) * 1e3, 1))
+                for e in states
+                if cont - 0.01 <= e["mono"] < cont + 0.2
+            ]
+            res["freezes"].append({"frozen_s": dur, "after": woke})
+            if rcvbuf < UDP_RCVBUF_BYTES:
+                # capped by net.core.rmem_max: datagrams were dropped meanwhile, and the
+                # hole in sender time must be reported as soon as it is seen
+                deg = [w for w in woke if w[0] == "degraded"]
+                assert deg and deg[0][2] < 100.0, (dur, woke)
+        if rcvbuf >= UDP_RCVBUF_BYTES:
+            # the socket held everything: nothing lost, no gap but the flights' separator
+            starts = _starts(flights)
+            sent = sum(
+                int(np.count_nonzero(s + f.t_s < nxt - SEPARATOR_S))
+                for s, f, nxt in zip(starts, flights, [*starts[1:], math.inf], strict=True)
+            )  # every sample but the separators' silences
+            assert res["stream"]["accepted"] == sent, (res["stream"], sent)
+            assert res["stream"]["gaps"] == len(flights) - 1, res["stream"]
     if case.mode == "foreign":
         assert extra["intruder_esc"] > 1000 and extra["intruder_requests"] == 0
         assert res["ignored_system"] > extra["intruder_esc"] // 2

@@ -34,7 +34,7 @@ from typing import Any
 
 import cbefore
 from cbefore.daemon.core import DaemonConfig
-from cbefore.daemon.link import DEFAULT_CONNECT, parse_connect
+from cbefore.daemon.link import DEFAULT_CONNECT, UDP_RCVBUF_BYTES, parse_connect
 from cbefore.daemon.runner import RunnerOptions, run_daemon
 from cbefore.errors import ConfigError
 from cbefore.profiles import profile_from_cli
@@ -126,6 +126,15 @@ def register(subparsers: Any) -> None:
         help="no traffic from the autopilot for S seconds = link lost (default 3)",
     )
     p.add_argument(
+        "--udp-rcvbuf",
+        type=int,
+        default=UDP_RCVBUF_BYTES,
+        metavar="BYTES",
+        help="UDP receive buffer to ask the kernel for (default 4 MiB, ~8 s of 500 Hz "
+        "telemetry: a CPU stall queues datagrams instead of dropping them; capped by "
+        "net.core.rmem_max)",
+    )
+    p.add_argument(
         "--max-runtime", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)"
     )
     p.set_defaults(func=run)
@@ -178,6 +187,8 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
         raise ConfigError("--tick-ms must be 1..50 (the gap must show within 100 ms)")
     if args.attitude_rate <= 0 or args.link_timeout <= 0:
         raise ConfigError("--attitude-rate and --link-timeout must be positive")
+    if not 4096 <= args.udp_rcvbuf <= 256 << 20:
+        raise ConfigError("--udp-rcvbuf must be 4096..268435456 bytes")
     cfg = DaemonConfig(
         target_system=_id(args.target_system, "--target-system"),
         tick_s=args.tick_ms / 1000.0,
@@ -197,6 +208,7 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
         require_signed=args.require_signed,
         config=cfg,
         max_runtime_s=args.max_runtime,
+        udp_rcvbuf=args.udp_rcvbuf,
     )
 
 

@@ -15,6 +15,7 @@ import contextlib
 import errno
 import ipaddress
 import os
+import socket
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -22,10 +23,14 @@ from typing import Any
 from cbefore.errors import ConfigError
 from cbefore.sources._dialect import DIALECT_NAME, load_dialect
 
-__all__ = ["DEFAULT_CONNECT", "Link", "LinkClosed", "LinkSpec", "parse_connect"]
+__all__ = ["DEFAULT_CONNECT", "UDP_RCVBUF_BYTES", "Link", "LinkClosed", "LinkSpec", "parse_connect"]
 
 #: Connection string when none is given: PX4/ArduPilot/mavlink-router forward here.
 DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
+#: UDP receive buffer asked for: ~8 s of 500 Hz ESC telemetry, so that a daemon starved of CPU
+#: for a moment (or swapped out) finds its datagrams queued, not dropped. The kernel caps it at
+#: ``net.core.rmem_max`` (often 208 kB, ~0.5 s: raise it, docs/deployment.md).
+UDP_RCVBUF_BYTES = 4 * 1024 * 1024
 _LOOPBACK = "127.0.0.1"
 
 
@@ -119,7 +124,13 @@ def parse_connect(url: str, baud: int = 921600) -> LinkSpec:
 class Link:
     """A pymavlink connection opened with cbefore's dialect, read without blocking."""
 
-    def __init__(self, spec: LinkSpec, source_system: int, source_component: int) -> None:
+    def __init__(
+        self,
+        spec: LinkSpec,
+        source_system: int,
+        source_component: int,
+        udp_rcvbuf: int = UDP_RCVBUF_BYTES,
+    ) -> None:
         self.spec = spec
         os.environ["MAVLINK20"] = "1"
         load_dialect()  # registers pymavlink.dialects.v20.cbefore
@@ -140,6 +151,13 @@ class Link:
             )
         self.conn.mav.robust_parsing = True
         self.mav: Any = self.conn.mav
+        #: Receive buffer the kernel granted (bytes, as it reports it; UDP only, else None).
+        self.rcvbuf: int | None = None
+        if spec.kind in ("udpin", "udpout"):
+            sock = self.conn.port
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, udp_rcvbuf)
+            self.rcvbuf = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
     def fileno(self) -> int:
         """File descriptor for select()."""

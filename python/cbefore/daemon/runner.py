@@ -40,7 +40,7 @@ from cbefore.daemon.core import (
     StatusText,
 )
 from cbefore.daemon.events import EventLog
-from cbefore.daemon.link import Link, LinkClosed, LinkSpec
+from cbefore.daemon.link import UDP_RCVBUF_BYTES, Link, LinkClosed, LinkSpec
 from cbefore.errors import ConfigError
 
 __all__ = ["LatencyHistogram", "RunnerOptions", "run_daemon"]
@@ -89,6 +89,7 @@ class RunnerOptions:
     require_signed: bool = False
     config: DaemonConfig | None = None
     max_runtime_s: float | None = None
+    udp_rcvbuf: int = UDP_RCVBUF_BYTES
 
 
 class _Stop:
@@ -130,7 +131,12 @@ class _Runner:
 
     def _open(self, now: float) -> None:
         try:
-            link = Link(self.opts.spec, self._source_system(), MAV_COMP_ID_ONBOARD_COMPUTER)
+            link = Link(
+                self.opts.spec,
+                self._source_system(),
+                MAV_COMP_ID_ONBOARD_COMPUTER,
+                udp_rcvbuf=self.opts.udp_rcvbuf,
+            )
         except (OSError, ConnectionError) as e:
             if not self.opts.spec.reconnects:
                 raise
@@ -151,7 +157,17 @@ class _Runner:
         self.connects += 1
         self.backoff_s = 0.5
         _log(f"connected: {self.opts.spec.url}")
-        self.events.write({"event": "link", "mono": now, "up": True, "connect": self.connects})
+        rec: dict[str, Any] = {"event": "link", "mono": now, "up": True, "connect": self.connects}
+        if link.rcvbuf is not None:
+            rec["rcvbuf"] = link.rcvbuf
+            # Linux reports twice what it keeps for data; below the request, rmem_max capped it
+            if link.rcvbuf < self.opts.udp_rcvbuf:
+                _log(
+                    f"UDP receive buffer {link.rcvbuf // 1024} kB, asked "
+                    f"{self.opts.udp_rcvbuf // 1024} kB: the kernel capped it, so a CPU stall "
+                    "drops telemetry sooner; raise net.core.rmem_max (docs/deployment.md)"
+                )
+        self.events.write(rec)
         if self.core.requester is not None:
             self.core.requester.restart()
 
