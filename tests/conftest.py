@@ -27,6 +27,22 @@ def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFact
     return p
 
 
+@pytest.fixture(scope="session")
+def profile_200() -> cbefore.Profile:
+    """The same calibration at 200 Hz (ArduPilot's ESC telemetry rate)."""
+    return _calibrated(rate_hz=200.0)
+
+
+@pytest.fixture(scope="session")
+def profile_file_200(
+    profile_200: cbefore.Profile, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    """:func:`profile_200` saved as JSON."""
+    p = tmp_path_factory.mktemp("profile") / "cinego_upq_200.json"
+    save_profile(profile_200, p)
+    return p
+
+
 @pytest.fixture
 def daemons(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
     """Starts real ``cbefore monitor`` subprocesses; kills any still running at teardown."""

@@ -11,7 +11,10 @@ flight time are applied to it, in the order given:
 * ``Fault("corrupt", p=0.05)``  flip 1-3 random bits anywhere in the frame (header included)
 * ``Fault("delay", lo=0.02, hi=0.05)``  delay by U(lo, hi) s of local time, order kept (FIFO)
 * ``Fault("gap")``              drop everything (HEARTBEAT too): the link is silent
-* ``Fault("rate", keep=(2, 5))``  forward 2 of every 5 ESC_STATUS (500 Hz -> 200 Hz)
+* ``Fault("rate", keep=(2, 5))``  forward 2 of every 5 rotor-speed datagrams (500 Hz -> 200 Hz)
+
+ArduPilot-style datagrams (ATTITUDE + ESC_TELEMETRY_1_TO_4, the ATTITUDE's ``time_boot_ms`` as
+the clock) count as rotor-speed datagrams too (:func:`esc_stamp_us`).
 
 :attr:`FaultProxy.stalls` lists the silences longer than 40 ms of local time between ESC frames
 outside any fault window: hiccups of the sending side (a loaded machine), not faults.
@@ -33,6 +36,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 MSG_ESC_STATUS = 291
+MSG_ATTITUDE = 30
+MSG_ESC_TELEMETRY_1_TO_4 = 11030
 
 
 @dataclass(frozen=True)
@@ -70,14 +75,27 @@ class Window:
     frames: int = 0
 
 
+def _msgid(data: bytes, off: int) -> int | None:
+    if len(data) < off + 12 or data[off] != 0xFD:
+        return None
+    return data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16
+
+
 def esc_stamp_us(data: bytes) -> int | None:
-    """``time_usec`` of a MAVLink 2 ESC_STATUS frame, None for anything else."""
-    if len(data) < 18 or data[0] != 0xFD:
-        return None
-    msgid = data[7] | data[8] << 8 | data[9] << 16
-    if msgid != MSG_ESC_STATUS:
-        return None
-    return int(struct.unpack_from("<Q", data, 10)[0])
+    """Sender stamp (us) of a rotor-speed datagram, None for anything else: ``time_usec`` of a
+    MAVLink 2 ESC_STATUS frame (PX4 style), or ``time_boot_ms`` of the ATTITUDE frame that the
+    ArduPilot-style fake sends in front of each ESC_TELEMETRY_1_TO_4 (its clock source)."""
+    msgid = _msgid(data, 0)
+    if msgid == MSG_ESC_STATUS and len(data) >= 18:
+        return int(struct.unpack_from("<Q", data, 10)[0])
+    if msgid == MSG_ATTITUDE:
+        signed = data[2] & 0x01
+        nxt = 12 + data[1] + (13 if signed else 0)
+        if _msgid(data, nxt) == MSG_ESC_TELEMETRY_1_TO_4:
+            # MAVLink 2 trims trailing zero bytes of a payload: pad time_boot_ms back
+            ms = (data[10 : 10 + min(4, data[1])] + bytes(4))[:4]
+            return int(struct.unpack("<I", ms)[0]) * 1000
+    return None
 
 
 @dataclass

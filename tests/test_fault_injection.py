@@ -78,12 +78,12 @@ print(f.esc_sent, len(f.requests))
 
 
 # ----------------------------------------------------------------------------- flights
-def _nominal(seed: int = NOMINAL_SEED) -> Flight:
-    return simulate("nominal", "cinego", seed)
+def _nominal(seed: int = NOMINAL_SEED, rate_hz: float = 500.0) -> Flight:
+    return simulate("nominal", "cinego", seed, rate_hz=rate_hz)
 
 
-def _loc() -> Flight:
-    return simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+def _loc(rate_hz: float = 500.0) -> Flight:
+    return simulate("yaw-loc", "cinego", 0, rate_hz=rate_hz, overrides=LATE_MANOEUVRE)
 
 
 def _starts(flights: list[Flight]) -> list[float]:
@@ -106,11 +106,19 @@ class Case:
     long_chain: bool = False  # nominal, nominal, LOC (the 10 s gap)
     mode: str = "proxy"  # proxy | restart | foreign | freeze
     daemon_args: tuple[str, ...] = ()
+    #: px4: 500 Hz ESC_STATUS; ardupilot: 200 Hz ESC_TELEMETRY_1_TO_4 behind ATTITUDE (the
+    #: clock), monitored with a 200 Hz profile
+    style: str = "px4"
+
+    @property
+    def rate_hz(self) -> float:
+        return 200.0 if self.style == "ardupilot" else 500.0
 
     def flights(self) -> list[Flight]:
+        r = self.rate_hz
         if self.long_chain:
-            return [_nominal(), _nominal(SECOND_NOMINAL_SEED), _loc()]
-        return [_nominal(), _loc()]
+            return [_nominal(rate_hz=r), _nominal(SECOND_NOMINAL_SEED, r), _loc(r)]
+        return [_nominal(rate_hz=r), _loc(r)]
 
     def windows(self, flights: list[Flight]) -> list[Window]:
         starts = _starts(flights)
@@ -160,6 +168,17 @@ CASES = [
         mode="freeze",
         daemon_args=("--udp-rcvbuf", "65536"),
     ),
+    # ArduPilot style: the rotor speeds are stamped by the ATTITUDE in front of them
+    Case("ardupilot drop 5%", _both(Fault("drop", p=0.05)), style="ardupilot"),
+    Case("ardupilot drop 50%", _both(Fault("drop", p=0.5)), "too_slow", style="ardupilot"),
+    Case("ardupilot gap 1 s accel", _gap(4.0, 3.0, 1.0), "gap", style="ardupilot"),
+    Case(
+        "ardupilot rate 200->80->200 Hz",
+        _both(Fault("rate", keep=(2, 5)), (3.0, 6.0)),
+        "too_slow",
+        style="ardupilot",
+    ),
+    Case("ardupilot restart", mode="restart", degraded="gap", style="ardupilot"),
 ]
 #: (flight time at which to freeze the daemon, local seconds frozen)
 FREEZES = [(3.0, 0.1), (7.0, 0.5)]
@@ -187,11 +206,18 @@ def _offline_alerts(profile: cbefore.Profile, case: Case) -> tuple[list[float], 
 
 
 @pytest.mark.parametrize(
-    "case", [c for c in CASES if c.mode == "proxy" and c.name.startswith(("drop 0", "gap"))]
+    "case",
+    [
+        c
+        for c in CASES
+        if c.mode == "proxy" and c.name.startswith(("drop 0", "gap", "ardupilot gap"))
+    ],
 )
-def test_clean_chain_offline(profile: cbefore.Profile, case: Case) -> None:
+def test_clean_chain_offline(
+    profile: cbefore.Profile, profile_200: cbefore.Profile, case: Case
+) -> None:
     """The chosen flights (and their gaps) raise no alert before the manoeuvre, one before LOC."""
-    alerts, loc_t = _offline_alerts(profile, case)
+    alerts, loc_t = _offline_alerts(profile_200 if case.style == "ardupilot" else profile, case)
     manoeuvre = _starts(case.flights())[-1] + MANOEUVRE_S
     assert alerts and manoeuvre < alerts[0] < loc_t - 0.2, (alerts[:3], manoeuvre, loc_t)
 
@@ -236,7 +262,10 @@ def _latency(states: list[dict[str, Any]], w: Window, reason: str) -> dict[str, 
         assert w.first_sender_us is not None and ev["esc_time_us"] is not None
         out["sender_ms"] = (ev["esc_time_us"] - w.first_sender_us) / 1e3
         out["by"] = "rate check"
-    out["recovered"] = [e["state"] for e in states if e["mono"] > ev["mono"]][:3]
+    # the states after it, degraded lines (reason changes within the fault) left out
+    out["recovered"] = [
+        e["state"] for e in states if e["mono"] > ev["mono"] and e["state"] != "degraded"
+    ][:3]
     return out
 
 
@@ -319,18 +348,26 @@ def _stream(
     proxy.start()
     try:
         if case.mode == "restart":
-            first = FakeAutopilot([flights[0]], target=proxy.address, speed=case.speed)
+            first = FakeAutopilot(
+                [flights[0]], target=proxy.address, speed=case.speed, style=case.style
+            )
             proxy.source = first
             first.start()
             others.append(first)
             wait_for(lambda: (first.flight_time(time.monotonic()) or 0.0) > 6.0, 40, "6 s")
             first.stop()  # reboot: new socket, sequence numbers and boot clock from zero
             stop_mono = time.monotonic()
-            fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed, boot_offset_s=1.0)
+            fake = FakeAutopilot(
+                flights,
+                target=proxy.address,
+                speed=case.speed,
+                boot_offset_s=1.0,
+                style=case.style,
+            )
             extra["restart_mono"] = stop_mono
             extra["first_last_esc"] = proxy._last_esc_mono
         else:
-            fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed)
+            fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed, style=case.style)
         total = _starts(flights)[-1] + float(flights[-1].t_s[-1])
         if case.mode == "foreign":
             # its own process, so that it does not starve the real autopilot of the GIL
@@ -391,8 +428,11 @@ def _stream(
     [pytest.param(c, marks=pytest.mark.slow) if c.name in SLOW else c for c in CASES],
     ids=[c.name.replace(" ", "_") for c in CASES],
 )
-def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, case: Case) -> None:
-    d, fake, flights, windows, boot0, extra = _stream(daemons, profile_file, case)
+def test_fault_on_live_path(
+    daemons: Callable[..., Daemon], profile_file: Path, profile_file_200: Path, case: Case
+) -> None:
+    prof = profile_file_200 if case.style == "ardupilot" else profile_file
+    d, fake, flights, windows, boot0, extra = _stream(daemons, prof, case)
     res = _analyse(case, d, fake, flights, windows, boot0)
     counts = extra["proxy_counts"]
     kinds = {f.kind for _, _, _, f in case.faults}
@@ -410,7 +450,9 @@ def test_fault_on_live_path(daemons: Callable[..., Daemon], profile_file: Path, 
             assert deg["local_ms"] < 100.0, deg  # daemon clock
         if "rate" in kinds:
             assert deg["sender_ms"] < 100.0, deg  # the drop window (docs/algorithm.md 8)
-        assert "nominal" in deg["recovered"] or deg["recovered"][:1] == ["inactive"], deg
+        assert "nominal" in deg["recovered"] or deg["recovered"][:1] == ["inactive"], json.dumps(
+            res["degraded"]
+        )
     if case.name == "gap 10 s accel":
         assert 5 in res["heartbeat_status"]  # MAV_STATE_CRITICAL while degraded
         assert "cbefore: degraded: telemetry gap" in res["statustexts"]

@@ -24,7 +24,8 @@
 //!   Either trips the state at once; it clears only after both estimates have stayed at or
 //!   above `resume_rate_fraction` (0.92) and `drop_rate_fraction` for `resume_hold_s` (0.5 s),
 //!   so a stream at the threshold does not flap (each entry restarts the monitor's windows).
-//!   While too slow nothing is emitted.
+//!   While too slow nothing is emitted, and a gap does not end it (the estimates restart and
+//!   the resume rule must hold again on fresh data).
 
 use alloc::vec;
 use alloc::vec::Vec;
@@ -224,6 +225,9 @@ pub struct Resampler {
     slow: bool,
     /// While too slow: time since which both rates have been acceptable.
     ok_since: Option<f64>,
+    /// The limiting rate when the too-slow state was entered (reported while the estimates
+    /// are unknown, e.g. right after a gap).
+    tripped_hz: Option<f64>,
     scratch: Vec<f64>,
     stats: ResamplerStats,
 }
@@ -248,6 +252,7 @@ impl Resampler {
             drop_start: 0,
             slow: false,
             ok_since: None,
+            tripped_hz: None,
             scratch: vec![0.0; channels],
             stats: ResamplerStats::default(),
         })
@@ -297,10 +302,11 @@ impl Resampler {
     }
 
     /// The lower of the two rate estimates that are known, Hz: the one that explains a
-    /// too-slow state.
+    /// too-slow state. While too slow with neither known (after a gap), the rate it tripped at.
     pub fn limiting_rate_hz(&self) -> Option<f64> {
         match (self.measured_rate_hz(), self.recent_rate_hz()) {
             (Some(a), Some(b)) => Some(a.min(b)),
+            (None, None) if self.slow => self.tripped_hz,
             (a, b) => a.or(b),
         }
     }
@@ -315,11 +321,11 @@ impl Resampler {
         matches!(self.last_t, Some(t) if now_s - t > self.config.max_gap_s)
     }
 
-    fn clear_times(&mut self) {
+    /// Forgets the arrival times (the rate estimates start again); `slow` is kept.
+    fn clear_rate_window(&mut self) {
         self.rec_end = 0;
         self.long_start = 0;
         self.drop_start = 0;
-        self.slow = false;
         self.ok_since = None;
     }
 
@@ -352,6 +358,9 @@ impl Resampler {
         let trip = matches!(long, Some(r) if r < self.config.min_rate_fraction * rate)
             || matches!(recent, Some(r) if r < drop_min);
         if trip {
+            if !self.slow {
+                self.tripped_hz = self.limiting_rate_hz();
+            }
             self.slow = true;
             self.ok_since = None;
         } else if self.slow {
@@ -381,7 +390,8 @@ impl Resampler {
     pub fn reset(&mut self) {
         self.last_t = None;
         self.next_k = 0;
-        self.clear_times();
+        self.clear_rate_window();
+        self.slow = false;
     }
 
     /// Feeds one sample; `emit(t_grid, values)` is called for each grid sample it completes.
@@ -421,10 +431,17 @@ impl Resampler {
         self.stats.accepted += 1;
         if t - t0 > self.config.max_gap_s {
             self.stats.gaps += 1;
-            self.clear_times();
+            // A gap inside a too-slow episode does not end it (a lossy stream has gaps): the
+            // estimates start again and the resume rule must hold on fresh data.
+            self.clear_rate_window();
             self.record_time(t);
             self.restart_at(t, values);
-            self.emit_first(values, &mut emit);
+            if self.slow {
+                self.next_k = 1;
+                self.stats.too_slow += 1;
+            } else {
+                self.emit_first(values, &mut emit);
+            }
             return Ok(PushOutcome::Gap);
         }
         self.record_time(t);
@@ -688,6 +705,39 @@ mod tests {
                 iid[0], iid[1], iid[2], bursts[0], bursts[1]
             );
         }
+    }
+
+    #[test]
+    fn a_gap_inside_a_too_slow_episode_does_not_end_it() {
+        // 200 Hz input into a 500 Hz resampler, with a 0.2 s hole at 3 s: the hole is a gap,
+        // but the stream is still too slow after it and nothing is emitted.
+        let mut r = Resampler::new(ResamplerConfig::new(500.0), 1).unwrap();
+        let mut emitted_after = 0;
+        let mut outcomes = Vec::new();
+        for k in 0..1200u64 {
+            let t = k as f64 / 200.0;
+            if (3.0..3.2).contains(&t) {
+                continue;
+            }
+            let mut n = 0;
+            let o = r.push(t, &[0.0], |_, _| n += 1).unwrap();
+            if o == PushOutcome::Gap {
+                // the estimates restart; the rate it tripped at (200 Hz) is what explains it
+                assert_eq!(r.measured_rate_hz(), None);
+                assert!(matches!(r.limiting_rate_hz(), Some(hz) if (150.0..375.0).contains(&hz)));
+            }
+            if t >= 3.2 {
+                emitted_after += n;
+                outcomes.push(o);
+            }
+        }
+        assert_eq!(outcomes[0], PushOutcome::Gap);
+        assert!(outcomes[1..].iter().all(|&o| o == PushOutcome::TooSlow));
+        assert_eq!(emitted_after, 0);
+        assert!(r.is_too_slow());
+        // a reset does end it
+        r.reset();
+        assert!(!r.is_too_slow());
     }
 
     #[test]
