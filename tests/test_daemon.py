@@ -32,6 +32,7 @@ from cbefore.daemon import (
     Event,
     Heartbeat,
     NamedValue,
+    Notice,
     SenderTimer,
     SetMessageInterval,
     StatusText,
@@ -290,6 +291,21 @@ def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
     acts = core.on_message(msgs.heartbeat(), 6.0)
     assert not [a for a in acts if isinstance(a, Event) and a.record["event"] == "link"]
     assert core.link_lost is False
+
+
+def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(
+    profile: cbefore.Profile,
+) -> None:
+    flight = simulate("nominal", "cinego", 0, duration_s=5.0)
+    msgs = _Msgs()
+    core = DaemonCore(profile, DaemonConfig(), now=0.0)
+    core.on_message(msgs.heartbeat(), 0.0)
+    k = iter(range(10**9))
+    # 500 Hz, then 2 of every 5 samples from 3 s: the 0.1 s window trips, the 1 s rate is fine
+    acts = _drive(core, msgs, flight, 1.0, skip=lambda t: t >= 3.0 and next(k) % 5 >= 2)
+    notes = [a.text for _, a in acts if isinstance(a, Notice) and a.text.startswith("ESC")]
+    assert len(notes) == 1 and notes[0].startswith("ESC telemetry rate dropped"), notes
+    assert ("degraded", "too_slow") in [(s, r) for _, s, r in _states(acts)]
 
 
 def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:

@@ -762,14 +762,22 @@ class DaemonCore:
             self._rate_reported = True
             m = self.stream.limiting_rate_hz
             req = self.stream.required_rate_hz
-            out.append(
-                Notice(
-                    f"ESC telemetry arrives at {m:.1f} Hz, too slow: the profile needs >= "
-                    f"{req:.1f} Hz and cbefore never upsamples (that would fake critical "
+            long = self.stream.measured_rate_hz
+            if long is None or long < req:  # the stream's own rate (or all that is known yet)
+                rate = m if long is None else long
+                text = (
+                    f"ESC telemetry arrives at {rate:.1f} Hz, too slow: the profile needs "
+                    f">= {req:.1f} Hz and cbefore never upsamples (that would fake critical "
                     "slowing down). Raise the ESC telemetry rate on the autopilot or use a "
-                    f"profile made for this rate (e.g. --preset ... --rate {m:.0f})."
+                    f"profile made for this rate (e.g. --preset ... --rate {rate:.0f})."
                 )
-            )
+            else:  # a drop caught by the short window while the 1 s rate is still fine
+                text = (
+                    f"ESC telemetry rate dropped ({m:.1f} Hz over the last moment, the profile "
+                    f"needs >= {req:.1f} Hz): not monitored until the rate is back (cbefore "
+                    "never upsamples: that would fake critical slowing down)."
+                )
+            out.append(Notice(text))
         elif state != "degraded" or reason != "too_slow":
             self._rate_reported = False
 
