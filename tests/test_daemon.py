@@ -10,13 +10,16 @@ not rise on the simulator).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
+import select
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -542,6 +545,93 @@ def test_udp_link_loss_and_autopilot_restart(
     late = [e for e in d.states() if e["mono"] > (second.stream_start_mono or 0.0)]
     assert "nominal" in [e["state"] for e in late]
     assert d.events()[-1]["assembler"]["clock_resets"] >= 1
+
+
+class _TcpBridge:
+    """A router that connects to both ends: the autopilot's TCP server and the daemon's
+    ``tcpin`` listener, pumping bytes both ways; :meth:`cut` drops the daemon side for a while
+    (a restarting router), bytes meanwhile are lost."""
+
+    def __init__(self, autopilot_port: int, daemon_port: int) -> None:
+        self.up = socket.create_connection(("127.0.0.1", autopilot_port), timeout=5.0)
+        self.daemon_port = daemon_port
+        self.down: socket.socket | None = None
+        self.cut_until = 0.0
+        self.connects = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> _TcpBridge:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        for sock in (self.up, self.down):
+            if sock is not None:
+                sock.close()
+
+    def cut(self, seconds: float) -> None:
+        self.cut_until = time.monotonic() + seconds
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self.down is not None and now < self.cut_until:
+                self.down.close()
+                self.down = None
+            if self.down is None and now >= self.cut_until:
+                try:
+                    self.down = socket.create_connection(("127.0.0.1", self.daemon_port), 0.2)
+                    self.connects += 1
+                except OSError:  # the daemon is listening again only after its backoff
+                    time.sleep(0.05)
+            socks = [self.up] + ([self.down] if self.down is not None else [])
+            ready, _, _ = select.select(socks, [], [], 0.01)
+            for sock in ready:
+                try:
+                    data = sock.recv(65536)
+                except OSError:
+                    data = b""
+                if sock is self.up:
+                    if self.down is not None and data:
+                        with contextlib.suppress(OSError):
+                            self.down.sendall(data)
+                elif data:
+                    self.up.sendall(data)
+                else:  # the daemon closed its side
+                    self.down.close()
+                    self.down = None
+
+
+def test_tcpin_listener_accepts_relistens_and_warns(
+    daemons: Callable[..., Daemon], profile_file: Path, loc_flight: Any
+) -> None:
+    ap_port, d_port = free_tcp_port(), free_tcp_port()
+    fake = FakeAutopilot([loc_flight], tcp_port=ap_port, speed=2.0).start()
+    d = daemons(f"tcpin:127.0.0.1:{d_port}", "--profile", str(profile_file))
+    wait_for(lambda: "connected: tcpin" in d.stderr(), 10, "the listener")
+    bridge = _TcpBridge(ap_port, d_port).start()
+    try:
+        wait_for(lambda: (fake.flight_time(time.monotonic()) or 0.0) > 2.0, 20, "2 s of flight")
+        bridge.cut(0.6)  # the router restarts: the daemon sees its client close
+        wait_for(fake.finished_stream.is_set, 30, "the stream")
+        time.sleep(0.3)
+    finally:
+        bridge.stop()
+        fake.stop()
+    assert d.stop() == 0
+    events = d.events()
+    links = [(e["up"], e.get("why")) for e in events if e["event"] == "link"]
+    assert links[:3] == [(True, None), (False, "connection closed by peer"), (True, None)], links
+    assert bridge.connects >= 2
+    reasons = [e["reason"] for e in d.states() if e["state"] == "degraded"]
+    assert reasons and reasons[0] == "link_lost"
+    # after the router came back, the daemon warned before LOC, and the warning reached the
+    # autopilot through the listener's accepted socket
+    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4 and "LOC" in text]
+    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, warn
 
 
 def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:

@@ -52,9 +52,9 @@ class LinkSpec:
     @property
     def reconnects(self) -> bool:
         """Whether the runner reopens this link when it closes or cannot be opened: a TCP
-        client (the peer restarted) and a serial device (a USB adapter re-plugged, or not
-        there yet at boot)."""
-        return self.kind in ("tcp", "serial")
+        client (the peer restarted), a TCP listener whose client went away (listen again) and
+        a serial device (a USB adapter re-plugged, or not there yet at boot)."""
+        return self.kind in ("tcp", "tcpin", "serial")
 
 
 def _split_host_port(rest: str, what: str) -> tuple[str, int]:
@@ -160,13 +160,34 @@ class Link:
             self.rcvbuf = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
     def fileno(self) -> int:
-        """File descriptor for select()."""
-        return int(self.conn.port.fileno())
+        """File descriptor for select() (a TCP listener's own socket until a client comes)."""
+        port = self.conn.port
+        if port is None and self.spec.kind == "tcpin":
+            return int(self.conn.listen.fileno())
+        return int(port.fileno())
+
+    def _accept(self) -> None:
+        """tcpin: takes the waiting client, if any. pymavlink's own accept runs inside its
+        recv(), which this class bypasses; its write() then uses the accepted socket."""
+        try:
+            sock, _ = self.conn.listen.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError as e:
+            raise LinkClosed(f"listener: {e}") from e
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.conn.port = sock
+        self.conn.fd = sock.fileno()
 
     def read(self) -> bytes:
-        """Bytes available now (b"" when none); raises :class:`LinkClosed` for a closed TCP."""
+        """Bytes available now (b"" when none); raises :class:`LinkClosed` when a TCP peer
+        closed or a serial device went away."""
         kind = self.spec.kind
-        if kind == "tcp":
+        if kind == "tcpin" and self.conn.port is None:
+            self._accept()
+            return b""
+        if kind in ("tcp", "tcpin"):
             try:
                 data: bytes = self.conn.port.recv(65536)
             except BlockingIOError:
@@ -197,9 +218,12 @@ class Link:
         return list(msgs) if msgs else []
 
     def write_ok(self) -> bool:
-        """Whether a send can reach someone (a UDP listener knows its peer only after rx)."""
+        """Whether a send can reach someone (a listener knows its peer only after rx or
+        accept)."""
         if self.spec.kind == "udpin":
             return bool(self.conn.clients)
+        if self.spec.kind == "tcpin":
+            return self.conn.port is not None
         return True
 
     def close(self) -> None:
