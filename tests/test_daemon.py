@@ -634,6 +634,30 @@ def test_tcpin_listener_accepts_relistens_and_warns(
     assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, warn
 
 
+def test_udpout_sends_first_and_warns(
+    daemons: Callable[..., Daemon], profile_file: Path, loc_flight: Any
+) -> None:
+    """``udpout``: the daemon sends to a fixed address (an autopilot or router listening) and
+    takes the replies on its own ephemeral port."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = int(sock.getsockname()[1])
+    d = daemons(f"udpout:127.0.0.1:{port}", "--profile", str(profile_file))
+    sock.settimeout(10.0)
+    _, daemon_addr = sock.recvfrom(65536)  # its HEARTBEAT: now the autopilot knows where
+    sock.settimeout(None)
+    fake = FakeAutopilot([loc_flight], target=daemon_addr, speed=4.0, sock=sock).start()
+    try:
+        wait_for(fake.finished_stream.is_set, 30, "the stream")
+        time.sleep(0.3)
+    finally:
+        fake.stop()
+    assert d.stop() == 0
+    assert {mid for _, mid, _ in fake.requests} >= {291}
+    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4 and "LOC" in text]
+    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, warn
+
+
 def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:
     port = free_tcp_port()
     flights = [simulate("nominal", "cinego", 2)]

@@ -194,6 +194,7 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
         tick_s=args.tick_ms / 1000.0,
         attitude_hz=args.attitude_rate,
         link_timeout_s=args.link_timeout,
+        announce_before_vehicle=spec.kind == "udpout",
     )
     link_id = _id(args.signing_link_id, "--signing-link-id", 0)
     key = load_signing_key(args.signing_key, args.signing_key_file)

@@ -445,6 +445,10 @@ class DaemonConfig:
     statustext_burst: int = 4
     statustext_refill_s: float = 2.0
     statustext_dedupe_s: float = 2.0
+    #: Send HEARTBEAT before any vehicle is found. Needed on links where the other end learns
+    #: our address from what we send (``udpout``); elsewhere the daemon stays silent until it
+    #: knows the vehicle's system id, which its messages then carry.
+    announce_before_vehicle: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -613,7 +617,7 @@ class DaemonCore:
         self._update_state(now, out)
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + cfg.heartbeat_s, now)
-            if self.vehicle is not None:
+            if self.vehicle is not None or cfg.announce_before_vehicle:
                 code = DAEMON_STATES.index(self.state)
                 out.append(Heartbeat(HEARTBEAT_STATUS[self.state], code))
         if now >= self._next_nv:
