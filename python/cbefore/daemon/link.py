@@ -217,15 +217,6 @@ class Link:
             return []
         return list(msgs) if msgs else []
 
-    def write_ok(self) -> bool:
-        """Whether a send can reach someone (a listener knows its peer only after rx or
-        accept)."""
-        if self.spec.kind == "udpin":
-            return bool(self.conn.clients)
-        if self.spec.kind == "tcpin":
-            return self.conn.port is not None
-        return True
-
     def close(self) -> None:
         """Closes the connection (errors ignored)."""
         with contextlib.suppress(OSError):
