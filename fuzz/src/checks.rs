@@ -770,7 +770,7 @@ pub fn profile_json(data: &[u8]) -> bool {
     };
     let json = p.to_json().expect("an accepted profile serialises");
     let q = Profile::from_json(&json).expect("a written profile reads back");
-    assert!(p == q, "profile round trip changed it");
+    assert!(p == q, "profile round trip changed it:\n{text}");
     assert_eq!(json, q.to_json().unwrap(), "profile text round trip");
     assert!(p.validate().is_ok());
     if monitor_footprint(&p) > MAX_FOOTPRINT {

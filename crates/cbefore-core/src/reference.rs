@@ -171,6 +171,14 @@ impl Empirical {
                 reason: format!("non-finite sample {bad}"),
             });
         }
+        // The W1 tables use prefix sums: a sum of magnitudes beyond f64 would make them inf or
+        // NaN (and every distance to this reference meaningless). Fuzz finding F5.
+        if !samples.iter().map(|v| v.abs()).sum::<f64>().is_finite() {
+            return Err(Error::Reference {
+                name: "empirical".to_string(),
+                reason: "samples too large: their sum overflows f64".to_string(),
+            });
+        }
         let mut sorted = samples.to_vec();
         sorted.sort_by(f64::total_cmp);
         let prefix = prefix_sums(&sorted);
@@ -669,6 +677,17 @@ mod tests {
         }
         let got = r.w1_to_sorted(&w);
         assert!((got - acc).abs() < 1e-8, "{got} vs {acc}");
+    }
+
+    #[test]
+    fn empirical_samples_whose_sum_overflows_are_rejected() {
+        // fuzz finding F5: atoms [-0.14, 1e308, 1e308, 0.66] were accepted, their prefix sums
+        // overflowed to inf/NaN and the profile no longer equalled its own round trip
+        let err = Reference::empirical(&[-0.14, 1e308, 1e308, 0.66], None);
+        assert!(err.is_err());
+        assert!(Reference::empirical(&[-1e308, 1e308], None).is_err()); // |sum| of magnitudes
+        assert!(Reference::empirical(&[-1e307, 1e307], None).is_ok());
+        assert!(Reference::empirical(&[f64::MAX, 1.0], None).is_ok());
     }
 
     proptest! {
