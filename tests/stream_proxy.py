@@ -36,19 +36,9 @@ import threading
 import time
 import tty
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
-from fault_proxy import Fault
-
-
-@dataclass
-class ByteWindow:
-    """``fault`` applies while the flight clock is in [t0, t1)."""
-
-    t0: float
-    t1: float
-    fault: Fault
+from fault_proxy import Fault, Window
 
 
 class StreamProxy:
@@ -57,7 +47,7 @@ class StreamProxy:
     def __init__(
         self,
         upstream_port: int,
-        windows: list[ByteWindow],
+        windows: list[Window],
         clock: Callable[[], float | None],
         *,
         mode: str,
@@ -76,11 +66,12 @@ class StreamProxy:
         self.counts: dict[str, int] = {}
         self.started: list[tuple[str, float]] = []
         self._seen: set[int] = set()
+        self._done_unplugs: list[Window] = []
         self.bytes_out = 0
         self._stop = threading.Event()
         self._up: socket.socket | None = None
         self._held = bytearray()
-        self._unplugged_window: ByteWindow | None = None
+        self._unplugged_window: Window | None = None
         # daemon side
         self._listen: socket.socket | None = None
         self._down: socket.socket | None = None
@@ -219,7 +210,6 @@ class StreamProxy:
 
     # ----------------------------------------------------------------------- loop
     def _run(self) -> None:
-        self._done_unplugs: list[ByteWindow] = []
         up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=5.0)
         up.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         up.setblocking(False)

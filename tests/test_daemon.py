@@ -218,6 +218,14 @@ class _Msgs:
         return self._rt(self.tx.command_ack_encode(511, result))
 
 
+def _core_with_vehicle(profile: cbefore.Profile) -> tuple[DaemonCore, _Msgs]:
+    """A daemon core that has heard the PX4 vehicle's HEARTBEAT at local time 0."""
+    msgs = _Msgs()
+    core = DaemonCore(profile, DaemonConfig(), now=0.0)
+    core.on_message(msgs.heartbeat(), 0.0)
+    return core, msgs
+
+
 def _drive(
     core: DaemonCore,
     msgs: _Msgs,
@@ -282,9 +290,7 @@ def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
     profile: cbefore.Profile,
 ) -> None:
     flight = simulate("nominal", "cinego", 0, duration_s=4.0)
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    core.on_message(msgs.heartbeat(), 0.0)
+    core, msgs = _core_with_vehicle(profile)
     _drive(core, msgs, flight, 1.0)
     acts = core.on_link_closed(5.5)
     assert _states([(5.5, a) for a in acts]) == [(5.5, "degraded", "link_lost")]
@@ -300,9 +306,7 @@ def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(
     profile: cbefore.Profile,
 ) -> None:
     flight = simulate("nominal", "cinego", 0, duration_s=5.0)
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    core.on_message(msgs.heartbeat(), 0.0)
+    core, msgs = _core_with_vehicle(profile)
     k = iter(range(10**9))
     # 500 Hz, then 2 of every 5 samples from 3 s: the 0.1 s window trips, the 1 s rate is fine
     acts = _drive(core, msgs, flight, 1.0, skip=lambda t: t >= 3.0 and next(k) % 5 >= 2)

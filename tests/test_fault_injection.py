@@ -43,7 +43,7 @@ import numpy as np
 import pytest
 
 import cbefore
-from cbefore.daemon import DaemonConfig, DaemonCore, Event
+from cbefore.daemon import Event
 from cbefore.daemon.link import UDP_RCVBUF_BYTES
 from cbefore.sim import Flight, simulate
 
@@ -51,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_autopilot import FakeAutopilot, free_udp_port
 from fault_proxy import Fault, FaultProxy, Window
-from test_daemon import LATE_MANOEUVRE, Daemon, _Msgs, wait_for
+from test_daemon import LATE_MANOEUVRE, Daemon, _core_with_vehicle, wait_for
 
 SPEED = 6.0
 NOMINAL_SEED = 0  # no forecast on the clean stream with the u_p/u_q profile (checked below)
@@ -512,9 +512,7 @@ def test_fault_on_live_path(
 def _rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int]) -> float:
     """Sender seconds from a rate drop at 3 s to the daemon core's degraded/too_slow."""
     flight = _nominal()
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    core.on_message(msgs.heartbeat(), 0.0)
+    core, msgs = _core_with_vehicle(profile)
     next_tick, k = 0.0, 0
     for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
         now = 1.0 + float(t)

@@ -28,8 +28,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_autopilot import FakeAutopilot, free_tcp_port
-from fault_proxy import Fault
-from stream_proxy import ByteWindow, StreamProxy
+from fault_proxy import Fault, Window
+from stream_proxy import StreamProxy
 from test_daemon import Daemon, wait_for
 from test_fault_injection import MANOEUVRE_S, SEPARATOR_S, _loc, _nominal, _read_log, _starts
 
@@ -46,11 +46,11 @@ class LinkCase:
     mode: str  # tcp | serial
     faults: list[tuple[int | None, float, float, Fault]] = field(default_factory=list)
 
-    def windows(self, starts: list[float]) -> list[ByteWindow]:
-        out = [ByteWindow(s - SEPARATOR_S, s, Fault("gap")) for s in starts[1:]]
+    def windows(self, starts: list[float]) -> list[Window]:
+        out = [Window(s - SEPARATOR_S, s, Fault("gap")) for s in starts[1:]]
         for i, a, b, f in self.faults:
             base = 0.0 if i is None else starts[i]
-            out.append(ByteWindow(base + a, base + b, f))
+            out.append(Window(base + a, base + b, f))
         return out
 
 

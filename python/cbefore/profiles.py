@@ -10,6 +10,7 @@ distribution U[0.9, 1.0]. It is a starting point, weaker than a calibrated profi
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 from pathlib import Path
@@ -21,6 +22,7 @@ __all__ = [
     "ASSUMED_NOMINAL",
     "builtin_profile",
     "load_profile",
+    "profile_from_args",
     "profile_from_cli",
     "save_profile",
 ]
@@ -155,3 +157,14 @@ def profile_from_cli(
         if not math.isfinite(rate_hz) or rate_hz <= 0:
             raise ConfigError(f"--rate must be positive, got {rate!r}")
     return builtin_profile(preset, layout=layout, rate_hz=rate_hz, idle_speed=idle_rpm)
+
+
+def profile_from_args(args: argparse.Namespace) -> Profile:
+    """:func:`profile_from_cli` from parsed ``--profile/--preset/--layout/--rate/--idle-rpm``."""
+    return profile_from_cli(
+        profile=args.profile,
+        preset=args.preset,
+        layout=args.layout,
+        rate=args.rate,
+        idle_rpm=args.idle_rpm,
+    )

@@ -37,7 +37,7 @@ from cbefore.daemon.core import DaemonConfig
 from cbefore.daemon.link import DEFAULT_CONNECT, UDP_RCVBUF_BYTES, parse_connect
 from cbefore.daemon.runner import RunnerOptions, run_daemon
 from cbefore.errors import ConfigError
-from cbefore.profiles import profile_from_cli
+from cbefore.profiles import profile_from_args
 
 __all__ = ["build_options", "load_signing_key", "register", "run"]
 
@@ -140,16 +140,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _profile(args: argparse.Namespace) -> cbefore.Profile:
-    return profile_from_cli(
-        profile=args.profile,
-        preset=args.preset,
-        layout=args.layout,
-        rate=args.rate,
-        idle_rpm=args.idle_rpm,
-    )
-
-
 _HEX64 = re.compile(r"^[0-9a-fA-F]{64}$")
 
 
@@ -215,6 +205,6 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``cbefore monitor``."""
-    profile = _profile(args)
+    profile = profile_from_args(args)
     opts = build_options(args)
     return run_daemon(profile, opts)

@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 import cbefore
 from cbefore.errors import InputError, TelemetryTooSlowError
-from cbefore.profiles import profile_from_cli
+from cbefore.profiles import profile_from_args
 from cbefore.sources import RotorSpeedLog, read_log
 
 __all__ = ["CHUNK_ROWS", "register", "replay_log", "run"]
@@ -83,16 +83,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--events", metavar="OUT.jsonl", help="write one JSON line per state change")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
-
-
-def _profile(args: argparse.Namespace) -> cbefore.Profile:
-    return profile_from_cli(
-        profile=args.profile,
-        preset=args.preset,
-        layout=args.layout,
-        rate=args.rate,
-        idle_rpm=args.idle_rpm,
-    )
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -358,7 +348,7 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``cbefore replay``."""
-    profile = _profile(args)
+    profile = profile_from_args(args)
     logs = read_log(args.file, args.fmt)
     if args.log_index is not None:
         chosen = [lg for lg in logs if lg.index == args.log_index]
