@@ -4,7 +4,10 @@ The fake autopilot serves its MAVLink stream on TCP (``FakeAutopilot(tcp_port=..
 proxy reads it as a client and hands it to the daemon either on a TCP port the daemon connects
 to (``tcp:127.0.0.1:PORT``) or on a pseudo-terminal (``/dev/pts/N`` behind a stable symlink, the
 daemon's serial path: pyserial, ``in_waiting``, EIO on unplug). Byte streams have no packets,
-so the faults are byte-level, on the flight clock of ``clock()`` (the fake autopilot's):
+so the faults are byte-level. They are placed on the flight clock of the data itself: the proxy
+splits the (clean) upstream into frames and takes the flight time from each ESC_STATUS stamp, so a
+fake autopilot that falls behind the wall clock under load still gets its faults where the test
+put them:
 
 * always: the stream is cut into chunks of 1..``max_chunk`` bytes at random (frames split
   across reads, several frames in one read);
@@ -22,7 +25,7 @@ so the faults are byte-level, on the flight clock of ``clock()`` (the fake autop
 Bytes from the daemon go to the autopilot unchanged. :attr:`StreamProxy.counts` counts what
 each fault did (``lost_no_reader``: bytes while the daemon had no connection);
 :attr:`StreamProxy.started` holds (kind, local monotonic time) of each window's first
-activation, the reference for latencies.
+activation, the reference for latencies (for an unplug: the moment just before the close).
 """
 
 from __future__ import annotations
@@ -35,10 +38,10 @@ import socket
 import threading
 import time
 import tty
-from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from fault_proxy import Fault, Window
+from fault_proxy import Fault, Window, esc_stamp_us
 
 
 class StreamProxy:
@@ -48,7 +51,7 @@ class StreamProxy:
         self,
         upstream_port: int,
         windows: list[Window],
-        clock: Callable[[], float | None],
+        source: Any,
         *,
         mode: str,
         tmp: Path,
@@ -59,14 +62,15 @@ class StreamProxy:
             raise ValueError(mode)
         self.upstream_port = upstream_port
         self.windows = windows
-        self.clock = clock
+        self.source = source  # the FakeAutopilot: its stream start maps stamps to flight time
+        self._t: float | None = None  # flight time of the last ESC frame read from upstream
+        self._up_buf = bytearray()
         self.mode = mode
         self.rng = random.Random(seed)
         self.max_chunk = max_chunk
         self.counts: dict[str, int] = {}
         self.started: list[tuple[str, float]] = []
         self._seen: set[int] = set()
-        self._done_unplugs: list[Window] = []
         self.bytes_out = 0
         self._stop = threading.Event()
         self._up: socket.socket | None = None
@@ -165,10 +169,24 @@ class StreamProxy:
         for i, w in enumerate(self.windows):
             if w.t0 <= t < w.t1:
                 out.append(w.fault)
-                if i not in self._seen:
-                    self._seen.add(i)
-                    self.started.append((w.fault.kind, time.monotonic()))
+                if w.fault.kind != "unplug":  # an unplug starts when _unplug_check closes
+                    self._first_activation(i)
         return out
+
+    def _first_activation(self, i: int) -> bool:
+        """Records window ``i``'s start time once; True the first time."""
+        if i in self._seen:
+            return False
+        self._seen.add(i)
+        self.started.append((self.windows[i].fault.kind, time.monotonic()))
+        return True
+
+    def _unplug_pending(self, t: float | None) -> bool:
+        """An unplug window starts at ``t`` and has not acted yet."""
+        return t is not None and any(
+            w.fault.kind == "unplug" and w.t0 <= t < w.t1 and i not in self._seen
+            for i, w in enumerate(self.windows)
+        )
 
     def _unplug_check(self, t: float | None) -> None:
         w = self._unplugged_window
@@ -180,9 +198,11 @@ class StreamProxy:
             return
         if t is None:
             return
-        for w in self.windows:
-            if w.fault.kind == "unplug" and w.t0 <= t < w.t1 and w not in self._done_unplugs:
-                self._done_unplugs.append(w)
+        for i, w in enumerate(self.windows):
+            if w.fault.kind == "unplug" and w.t0 <= t < w.t1 and self._first_activation(i):
+                # the reference time is taken just before the close: taken after it (as
+                # _active once did), the thread could lose the CPU in between, the daemon's
+                # link_lost then predated the reference and the test saw only a later state
                 self._unplugged_window = w
                 if self.mode == "tcp" and self._down is not None:
                     # RST, not FIN (linger 0); the last chunk sent usually ended mid-frame
@@ -215,8 +235,7 @@ class StreamProxy:
         up.setblocking(False)
         self._up = up
         while not self._stop.is_set():
-            t = self.clock()
-            self._unplug_check(t)
+            self._unplug_check(self._t)
             rd: list[int] = [up.fileno()]
             if self._listen is not None and self._down is None and self._unplugged_window is None:
                 rd.append(self._listen.fileno())
@@ -234,11 +253,8 @@ class StreamProxy:
                     self._from_autopilot(up)
                 else:
                     self._from_daemon(fd, up)
-            faults = self._active(self.clock())
-            if self._held and not any(f.kind == "stall" for f in faults):
-                self._inc("stall_burst_bytes", len(self._held))
-                self._send_chunks(bytes(self._held))
-                self._held.clear()
+            if self._held and not any(f.kind == "stall" for f in self._active(self._t)):
+                self._release_held()
 
     def _from_autopilot(self, up: socket.socket) -> None:
         try:
@@ -248,17 +264,71 @@ class StreamProxy:
         if not data:
             self._stop.set()
             return
-        faults = self._active(self.clock())
-        if self._unplugged_window is not None or not self._down_ready():
-            self._inc("lost_no_reader", len(data))
-            return
-        if any(f.kind == "gap" for f in faults):
-            self._inc("gap_bytes", len(data))
-            return
-        if any(f.kind == "stall" for f in faults):
-            self._held += data
-            return
-        self._send_chunks(self._impair(data, faults))
+        self._up_buf += data
+        out = bytearray()  # frames to deliver, impaired per run of frames under the same faults
+        out_faults: list[Fault] = []
+        for frame in self._frames():
+            stamp = esc_stamp_us(frame)
+            if stamp is not None and self.source.stream_start_mono is not None:
+                self._t = stamp / 1e6 - float(self.source.stream_start_boot_s)
+            if self._unplug_pending(self._t):
+                self._deliver(out, out_faults)  # what came before the unplug still arrives
+                out, out_faults = bytearray(), []
+            self._unplug_check(self._t)
+            faults = self._active(self._t)
+            if self._unplugged_window is not None or not self._down_ready():
+                self._inc("lost_no_reader", len(frame))
+                continue
+            if any(f.kind == "gap" for f in faults):
+                self._inc("gap_bytes", len(frame))
+                continue
+            if any(f.kind == "stall" for f in faults):
+                self._held += frame
+                continue
+            if self._held:  # the stall is over: its burst goes first, in order
+                self._deliver(out, out_faults)
+                out, out_faults = bytearray(), []
+                self._release_held()
+            if faults != out_faults:
+                self._deliver(out, out_faults)
+                out, out_faults = bytearray(), faults
+            out += frame
+        self._deliver(out, out_faults)
+
+    def _frames(self) -> list[bytes]:
+        """Complete MAVLink frames at the head of the upstream buffer (the fake autopilot's
+        stream is clean, so frame boundaries are exact); a partial frame waits for more."""
+        buf = self._up_buf
+        frames: list[bytes] = []
+        i = 0
+        while i < len(buf):
+            stx = buf[i]
+            if stx == 0xFD:
+                if len(buf) < i + 3:
+                    break
+                size = 12 + buf[i + 1] + (13 if buf[i + 2] & 0x01 else 0)
+            elif stx == 0xFE:
+                if len(buf) < i + 2:
+                    break
+                size = 8 + buf[i + 1]
+            else:
+                i += 1  # not expected on a clean stream; skip to the next start byte
+                continue
+            if len(buf) < i + size:
+                break
+            frames.append(bytes(buf[i : i + size]))
+            i += size
+        del buf[:i]
+        return frames
+
+    def _deliver(self, data: bytes | bytearray, faults: list[Fault]) -> None:
+        if data:
+            self._send_chunks(self._impair(bytes(data), faults))
+
+    def _release_held(self) -> None:
+        self._inc("stall_burst_bytes", len(self._held))
+        self._send_chunks(bytes(self._held))
+        self._held.clear()
 
     def _send_chunks(self, data: bytes) -> None:
         i = 0

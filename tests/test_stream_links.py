@@ -90,7 +90,7 @@ def _run_case(
     proxy = StreamProxy(
         port,
         case.windows(starts),
-        lambda: fake.flight_time(time.monotonic()),
+        fake,
         mode=case.mode,
         tmp=tmp,
         seed=3,
@@ -129,7 +129,7 @@ def test_byte_stream_link_faults(
     early = [e for e in alerts if e["esc_time_us"] is None or ft(e) < manoeuvre]
     assert not early, ("alerts before the manoeuvre", early[:2])
     trace = [(e["state"], e["reason"], e["esc_time_us"]) for e in states]
-    assert alerts, ("no warning of the LOC flight", trace, d.stderr()[-2000:])
+    assert alerts, ("no warning of the LOC flight", proxy.counts, trace, d.stderr()[-2000:])
     assert alerts[0]["prev"] == "nominal", trace
     lead = loc_t - ft(alerts[0])
     assert lead > 0, trace
@@ -162,6 +162,9 @@ def test_byte_stream_link_faults(
         expected = sum(1 for _, _, _, f in case.faults if f.kind in ("stall", "unplug"))
         assert len(latencies) == expected, latencies
         assert all(ms < 100.0 for _, _, ms in latencies), latencies
+        # a closed link is told at once, not found later by the gap timer
+        want = {"stall": "gap", "unplug": "link_lost"}
+        assert all(reason == want[kind] for kind, reason, _ in latencies), latencies
     if "unplug" in kinds:
         assert summary["connects"] >= 2, summary
         links = [e for e in events if e["event"] == "link"]
