@@ -360,6 +360,32 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Windows of 120-260 finite values, so the incremental path runs over long shifts
+        /// (the test above has NaNs and short windows): still the full evaluation's bits.
+        #[test]
+        fn incremental_costs_equal_full_evaluation_in_long_windows(
+            xs in proptest::collection::vec(prop_oneof![8 => -1.0f64..1.0, 1 => Just(0.95), 1 => 0.85f64..1.0], 130..700),
+            d in 120usize..260,
+        ) {
+            let loc = Reference::uniform(0.9, 1.0).unwrap();
+            let nom = Reference::normal(0.35, 0.25).unwrap();
+            let mut det = BayesianDetector::new(d, 1, &loc, &nom);
+            let (tl, tn) = (W1Table::new(&loc, d), W1Table::new(&nom, d));
+            let mut compared = 0;
+            for &x in &xs {
+                if let Some(o) = det.step(x, &loc, &nom) {
+                    let fresh = det.window().sorted().to_vec();
+                    prop_assert_eq!(o.w_loc.to_bits(), tl.w1(&loc, &fresh).to_bits());
+                    prop_assert_eq!(o.w_nominal.to_bits(), tn.w1(&nom, &fresh).to_bits());
+                    compared += 1;
+                }
+            }
+            prop_assert_eq!(compared, xs.len().saturating_sub(d - 1));
+        }
+    }
+
     #[test]
     fn detector_needs_full_window_and_enough_finite_values() {
         let loc = Reference::uniform(0.9, 1.0).unwrap();
