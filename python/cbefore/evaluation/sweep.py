@@ -92,6 +92,19 @@ class SweepTask:
     loc_reference: str = "data"  # data | assumed
     max_atoms: int = 1000
 
+    def profile_kwargs(self, threshold: float | None) -> dict[str, Any]:
+        """The configuration keywords that ``Profile.from_preset`` and ``calibrate`` share."""
+        return {
+            "preset": self.preset,
+            "layout": self.layout,
+            "rate_hz": self.rate_hz,
+            "signals": list(self.signals),
+            "detrend_window": self.detrend,
+            "ac1_window": self.ac1,
+            "detector_windows": list(self.windows) if self.windows else None,
+            "threshold": threshold,
+        }
+
 
 @dataclass
 class SweepRow:
@@ -171,17 +184,7 @@ def _scenario_from_name(name: str) -> str:
 
 def _check_config(task: SweepTask, threshold: float | None) -> None:
     """Raises ConfigError for a grid point the core rejects, before any flight is run."""
-    Profile.from_preset(
-        task.preset,
-        layout=task.layout,
-        nominal=Reference.uniform(-1.0, 1.0),
-        rate_hz=task.rate_hz,
-        signals=list(task.signals),
-        detrend_window=task.detrend,
-        ac1_window=task.ac1,
-        detector_windows=list(task.windows) if task.windows else None,
-        threshold=threshold,
-    )
+    Profile.from_preset(nominal=Reference.uniform(-1.0, 1.0), **task.profile_kwargs(threshold))
 
 
 def _load(specs: Sequence[FlightSpec]) -> list[LoadedFlight]:
@@ -204,14 +207,7 @@ def build_profile(
     cal = calibrate(
         [fl.log for fl in nominal],
         [fl.log for fl in loc],
-        preset=task.preset,
-        layout=task.layout,
-        rate_hz=task.rate_hz,
-        signals=list(task.signals),
-        detrend_window=task.detrend,
-        ac1_window=task.ac1,
-        detector_windows=list(task.windows) if task.windows else None,
-        threshold=threshold,
+        **task.profile_kwargs(threshold),
         max_atoms=task.max_atoms,
         name=f"sweep {task.preset} {'/'.join(task.signals)}",
         loc_times_s=[fl.labels.loc_time_s for fl in loc],
