@@ -75,6 +75,18 @@ class Window:
     frames: int = 0
 
 
+def frame_size(data: bytes | bytearray, off: int = 0) -> int | None:
+    """Length of the MAVLink frame starting at ``data[off]`` (v2 with its signature, or v1),
+    from its header alone; None when ``data[off]`` is no start byte or the header is cut."""
+    if len(data) < off + 3:
+        return None
+    if data[off] == 0xFD:
+        return 12 + data[off + 1] + (13 if data[off + 2] & 0x01 else 0)
+    if data[off] == 0xFE:
+        return 8 + data[off + 1]
+    return None
+
+
 def _msgid(data: bytes, off: int) -> int | None:
     if len(data) < off + 12 or data[off] != 0xFD:
         return None
@@ -89,9 +101,8 @@ def esc_stamp_us(data: bytes) -> int | None:
     if msgid == MSG_ESC_STATUS and len(data) >= 18:
         return int(struct.unpack_from("<Q", data, 10)[0])
     if msgid == MSG_ATTITUDE:
-        signed = data[2] & 0x01
-        nxt = 12 + data[1] + (13 if signed else 0)
-        if _msgid(data, nxt) == MSG_ESC_TELEMETRY_1_TO_4:
+        nxt = frame_size(data)
+        if nxt is not None and _msgid(data, nxt) == MSG_ESC_TELEMETRY_1_TO_4:
             # MAVLink 2 trims trailing zero bytes of a payload: pad time_boot_ms back
             ms = (data[10 : 10 + min(4, data[1])] + bytes(4))[:4]
             return int(struct.unpack("<I", ms)[0]) * 1000

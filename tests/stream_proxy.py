@@ -41,7 +41,7 @@ import tty
 from pathlib import Path
 from typing import Any
 
-from fault_proxy import Fault, Window, esc_stamp_us
+from fault_proxy import Fault, Window, esc_stamp_us, frame_size
 
 
 class StreamProxy:
@@ -169,49 +169,45 @@ class StreamProxy:
         for i, w in enumerate(self.windows):
             if w.t0 <= t < w.t1:
                 out.append(w.fault)
-                if w.fault.kind != "unplug":  # an unplug starts when _unplug_check closes
+                if w.fault.kind != "unplug":  # an unplug starts when _unplug closes
                     self._first_activation(i)
         return out
 
-    def _first_activation(self, i: int) -> bool:
-        """Records window ``i``'s start time once; True the first time."""
-        if i in self._seen:
-            return False
-        self._seen.add(i)
-        self.started.append((self.windows[i].fault.kind, time.monotonic()))
-        return True
+    def _first_activation(self, i: int) -> None:
+        """Records window ``i``'s start time once."""
+        if i not in self._seen:
+            self._seen.add(i)
+            self.started.append((self.windows[i].fault.kind, time.monotonic()))
 
-    def _unplug_pending(self, t: float | None) -> bool:
-        """An unplug window starts at ``t`` and has not acted yet."""
-        return t is not None and any(
-            w.fault.kind == "unplug" and w.t0 <= t < w.t1 and i not in self._seen
-            for i, w in enumerate(self.windows)
-        )
-
-    def _unplug_check(self, t: float | None) -> None:
-        w = self._unplugged_window
-        if w is not None:
-            if t is not None and t >= w.t1:
-                self._unplugged_window = None
-                if self.mode == "serial":
-                    self._new_pty()
-            return
-        if t is None:
-            return
+    def _due_unplug(self, t: float | None) -> int | None:
+        """Index of the unplug window that starts at ``t`` and has not acted yet."""
+        if t is None or self._unplugged_window is not None:
+            return None
         for i, w in enumerate(self.windows):
-            if w.fault.kind == "unplug" and w.t0 <= t < w.t1 and self._first_activation(i):
-                # the reference time is taken just before the close: taken after it (as
-                # _active once did), the thread could lose the CPU in between, the daemon's
-                # link_lost then predated the reference and the test saw only a later state
-                self._unplugged_window = w
-                if self.mode == "tcp" and self._down is not None:
-                    # RST, not FIN (linger 0); the last chunk sent usually ended mid-frame
-                    self._down.setsockopt(
-                        socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00"
-                    )
-                self._close_down()
-                self._inc("unplug")
-                return
+            if w.fault.kind == "unplug" and w.t0 <= t < w.t1 and i not in self._seen:
+                return i
+        return None
+
+    def _unplug(self, i: int) -> None:
+        # the reference time is taken just before the close: taken after it, the thread could
+        # lose the CPU in between, the daemon's link_lost then predated the reference and the
+        # test saw only a later state (the CI flake of docs/reliability.md)
+        self._first_activation(i)
+        self._unplugged_window = self.windows[i]
+        if self.mode == "tcp" and self._down is not None:
+            # RST, not FIN (linger 0); the last chunk sent usually ended mid-frame
+            self._down.setsockopt(
+                socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00"
+            )
+        self._close_down()
+        self._inc("unplug")
+
+    def _replug_check(self, t: float | None) -> None:
+        w = self._unplugged_window
+        if w is not None and t is not None and t >= w.t1:
+            self._unplugged_window = None
+            if self.mode == "serial":
+                self._new_pty()
 
     def _impair(self, data: bytes, faults: list[Fault]) -> bytes:
         out = bytearray(data)
@@ -235,7 +231,6 @@ class StreamProxy:
         up.setblocking(False)
         self._up = up
         while not self._stop.is_set():
-            self._unplug_check(self._t)
             rd: list[int] = [up.fileno()]
             if self._listen is not None and self._down is None and self._unplugged_window is None:
                 rd.append(self._listen.fileno())
@@ -253,8 +248,6 @@ class StreamProxy:
                     self._from_autopilot(up)
                 else:
                     self._from_daemon(fd, up)
-            if self._held and not any(f.kind == "stall" for f in self._active(self._t)):
-                self._release_held()
 
     def _from_autopilot(self, up: socket.socket) -> None:
         try:
@@ -271,10 +264,12 @@ class StreamProxy:
             stamp = esc_stamp_us(frame)
             if stamp is not None and self.source.stream_start_mono is not None:
                 self._t = stamp / 1e6 - float(self.source.stream_start_boot_s)
-            if self._unplug_pending(self._t):
+            self._replug_check(self._t)
+            due = self._due_unplug(self._t)
+            if due is not None:
                 self._deliver(out, out_faults)  # what came before the unplug still arrives
                 out, out_faults = bytearray(), []
-            self._unplug_check(self._t)
+                self._unplug(due)
             faults = self._active(self._t)
             if self._unplugged_window is not None or not self._down_ready():
                 self._inc("lost_no_reader", len(frame))
@@ -302,19 +297,11 @@ class StreamProxy:
         frames: list[bytes] = []
         i = 0
         while i < len(buf):
-            stx = buf[i]
-            if stx == 0xFD:
-                if len(buf) < i + 3:
-                    break
-                size = 12 + buf[i + 1] + (13 if buf[i + 2] & 0x01 else 0)
-            elif stx == 0xFE:
-                if len(buf) < i + 2:
-                    break
-                size = 8 + buf[i + 1]
-            else:
+            if buf[i] not in (0xFD, 0xFE):
                 i += 1  # not expected on a clean stream; skip to the next start byte
                 continue
-            if len(buf) < i + size:
+            size = frame_size(buf, i)
+            if size is None or len(buf) < i + size:
                 break
             frames.append(bytes(buf[i : i + size]))
             i += size
