@@ -383,6 +383,22 @@ def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+def _play_out(fake: FakeAutopilot, timeout: float, linger: float = 0.3) -> None:
+    """Waits for the fake autopilot's stream to end, lets the daemon answer, stops the fake."""
+    try:
+        wait_for(fake.finished_stream.is_set, timeout, "the stream to finish")
+        time.sleep(linger)
+    finally:
+        fake.stop()
+
+
+def _assert_warned_before_loc(fake: FakeAutopilot, flight: Any, marker: str = "LOC") -> None:
+    """The autopilot heard a WARNING STATUSTEXT containing ``marker`` before the flight's LOC."""
+    texts = fake.statustexts()
+    warn = [(ft, text) for ft, sev, text in texts if sev == 4 and marker in text]
+    assert warn and warn[0][0] is not None and warn[0][0] < flight.loc_time_s, (warn, texts)
+
+
 def _check_outputs(fake: FakeAutopilot) -> None:
     hbs = [r.msg for r in fake.messages("HEARTBEAT")]
     assert hbs, "no HEARTBEAT from the daemon"
@@ -407,10 +423,7 @@ def test_px4_accelerated_warns_before_loc_and_sigint(
     assert d.stop(signal.SIGINT) == 0
     reqs = {(mid, iv) for _, mid, iv in fake.requests}
     assert (291, 2000) in reqs and (30, 20000) in reqs
-    texts = fake.statustexts()
-    warn = [(ft, text) for ft, sev, text in texts if sev == 4 and "LOC in" in text]
-    assert warn, texts
-    assert warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, (warn, texts)
+    _assert_warned_before_loc(fake, loc_flight, "LOC in")
     _check_outputs(fake)
     ev = d.events()
     assert ev[0]["event"] == "start" and ev[-1]["event"] == "summary" and ev[-1]["signal"] == 2
@@ -429,14 +442,9 @@ def test_realtime_px4_stream(
     fake = FakeAutopilot([loc_flight], target=("127.0.0.1", port), speed=1.0)
     fake.record_sends = True
     fake.start()
-    try:
-        wait_for(fake.finished_stream.is_set, 20, "the stream to finish")
-        time.sleep(0.2)
-    finally:
-        fake.stop()
+    _play_out(fake, 20, linger=0.2)
     assert d.stop() == 0
-    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4]
-    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s
+    _assert_warned_before_loc(fake, loc_flight, marker="")
     summary = d.events()[-1]
     assert summary["measured_rate_hz"] == pytest.approx(500.0, rel=0.02)
     assert summary["processing_latency_us"]["p50"] < 2000
@@ -634,8 +642,7 @@ def test_tcpin_listener_accepts_relistens_and_warns(
     assert reasons and reasons[0] == "link_lost"
     # after the router came back, the daemon warned before LOC, and the warning reached the
     # autopilot through the listener's accepted socket
-    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4 and "LOC" in text]
-    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, warn
+    _assert_warned_before_loc(fake, loc_flight)
 
 
 def test_udpout_sends_first_and_warns(
@@ -651,15 +658,10 @@ def test_udpout_sends_first_and_warns(
     _, daemon_addr = sock.recvfrom(65536)  # its HEARTBEAT: now the autopilot knows where
     sock.settimeout(None)
     fake = FakeAutopilot([loc_flight], target=daemon_addr, speed=4.0, sock=sock).start()
-    try:
-        wait_for(fake.finished_stream.is_set, 30, "the stream")
-        time.sleep(0.3)
-    finally:
-        fake.stop()
+    _play_out(fake, 30)
     assert d.stop() == 0
     assert {mid for _, mid, _ in fake.requests} >= {291}
-    warn = [(ft, text) for ft, sev, text in fake.statustexts() if sev == 4 and "LOC" in text]
-    assert warn and warn[0][0] is not None and warn[0][0] < loc_flight.loc_time_s, warn
+    _assert_warned_before_loc(fake, loc_flight)
 
 
 def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:
@@ -738,11 +740,7 @@ def test_ardupilot_style_rate_check_and_signing(
     fake = FakeAutopilot(
         [flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0, signing_key=key
     ).start()
-    try:
-        wait_for(fake.finished_stream.is_set, 20, "the stream")
-        time.sleep(0.3)
-    finally:
-        fake.stop()
+    _play_out(fake, 20)
     assert d.stop() == 0
     assert ("ESC_TELEMETRY_1_TO_4", 5000) in {
         ("ESC_TELEMETRY_1_TO_4", iv) for _, mid, iv in fake.requests if mid == 11030
@@ -787,11 +785,7 @@ def test_require_signed_drops_unsigned_autopilot(
         signing_key=key,
         sign_outgoing=True,
     ).start()
-    try:
-        wait_for(fake.finished_stream.is_set, 20, "the stream")
-        time.sleep(0.3)
-    finally:
-        fake.stop()
+    _play_out(fake, 20)
     assert d.stop() == 0
     assert fake.requests
     assert "nominal" in [e["state"] for e in d.states()]
