@@ -34,6 +34,7 @@
 extern crate alloc;
 
 pub mod ac1;
+pub mod ar2;
 pub mod cascade;
 pub mod config;
 pub mod detector;
@@ -49,6 +50,7 @@ pub mod ring;
 pub mod stream;
 
 pub use ac1::{lag1_autocorrelation, Ac1Window};
+pub use ar2::{Ar2Config, Ar2Output, Ar2Status, Ar2Trend, Ar2Window};
 pub use cascade::{Cascade, CascadeOutput};
 pub use config::{ActivityGateConfig, EwsSpec, MonitorConfig, PRESETS};
 pub use detector::{posterior, BayesianDetector, DetectorOutput, SortedWindow};

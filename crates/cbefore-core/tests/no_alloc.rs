@@ -1,15 +1,16 @@
 //! Proves that `Monitor::step` and `StreamMonitor::push` allocate nothing after construction,
 #![allow(unsafe_code)] // only the counting allocator below; the library itself forbids unsafe code
 //! with a counting global allocator (the whole chain: gate, detrend, AC1, sorted windows, W1,
-//! cascade, including inputs that restart windows, NaNs, gaps and too-slow input).
+//! cascade, including inputs that restart windows, NaNs, gaps and too-slow input), and so does
+//! `Ar2Window::step`.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use cbefore_core::{
-    Monitor, MonitorConfig, MotorLayout, Reference, ResamplerConfig, SignalReferences,
-    StreamMonitor,
+    Ar2Config, Ar2Trend, Ar2Window, Monitor, MonitorConfig, MotorLayout, Reference,
+    ResamplerConfig, SignalReferences, StreamMonitor,
 };
 
 struct Counting;
@@ -72,6 +73,7 @@ fn speeds(i: usize) -> [f64; 4] {
 fn no_allocation_after_construction() {
     step_allocates_nothing();
     stream_push_allocates_nothing();
+    ar2_step_allocates_nothing();
 }
 
 fn step_allocates_nothing() {
@@ -120,4 +122,48 @@ fn stream_push_allocates_nothing() {
     let after = ALLOCS.load(Ordering::Relaxed);
     assert_eq!(after - before, 0, "push allocated {} times", after - before);
     assert!(n_out > 5000);
+}
+
+fn ar2_step_allocates_nothing() {
+    // Both trends, the amplitude floor on; NaN, out-of-range and stuck stretches, a restart,
+    // and enough samples for many exact recomputes.
+    let mut windows: Vec<Ar2Window> = [Ar2Trend::Constant, Ar2Trend::None]
+        .into_iter()
+        .map(|trend| {
+            Ar2Window::new(Ar2Config {
+                trend,
+                min_rms_fraction: 1e-3,
+                ..Ar2Config::default()
+            })
+            .unwrap()
+        })
+        .collect();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut oscillatory = 0usize;
+    for w in windows.iter_mut() {
+        for i in 0..10_000 {
+            let s = speeds(i);
+            let mut v = s[0] - s[1];
+            if i % 1999 == 0 {
+                v = f64::NAN;
+            } else if i % 2999 == 0 {
+                v = 1e200;
+            } else if (6000..6700).contains(&i) {
+                v = 3.0;
+            }
+            if i == 8000 {
+                w.restart();
+            }
+            let out = w.step(v, 16_000.0);
+            oscillatory += usize::from(out.indicator() > 0.0);
+        }
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "Ar2Window::step allocated {} times",
+        after - before
+    );
+    assert!(oscillatory > 1000, "{oscillatory}");
 }
