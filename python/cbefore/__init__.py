@@ -12,9 +12,11 @@ the simulator, the CLI and the daemon. Start with :class:`Monitor`::
 from __future__ import annotations
 
 from cbefore._core import (
+    AR2_STATUS_NAMES,
     BUILTIN_LAYOUTS,
     PRESETS,
     PROFILE_VERSION,
+    Ar2Result,
     Monitor,
     MotorLayout,
     Profile,
@@ -25,6 +27,7 @@ from cbefore._core import (
     __version__,
     ews,
     rolling_ac1,
+    rolling_ar2,
     rolling_detrend,
     rotor_speed_differences,
     wasserstein_distance,
@@ -50,10 +53,12 @@ STATE_NAMES: tuple[str, ...] = (
 )
 
 __all__ = [
+    "AR2_STATUS_NAMES",
     "BUILTIN_LAYOUTS",
     "PRESETS",
     "PROFILE_VERSION",
     "STATE_NAMES",
+    "Ar2Result",
     "CbeforeError",
     "ConfigError",
     "InputError",
@@ -71,6 +76,7 @@ __all__ = [
     "__version__",
     "ews",
     "rolling_ac1",
+    "rolling_ar2",
     "rolling_detrend",
     "rotor_speed_differences",
     "wasserstein_distance",

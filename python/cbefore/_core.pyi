@@ -7,9 +7,11 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "AR2_STATUS_NAMES",
     "BUILTIN_LAYOUTS",
     "PRESETS",
     "PROFILE_VERSION",
+    "Ar2Result",
     "Monitor",
     "MotorLayout",
     "Profile",
@@ -20,6 +22,7 @@ __all__ = [
     "__version__",
     "ews",
     "rolling_ac1",
+    "rolling_ar2",
     "rolling_detrend",
     "rotor_speed_differences",
     "wasserstein_distance",
@@ -29,6 +32,8 @@ __version__: str
 PRESETS: list[str]
 BUILTIN_LAYOUTS: list[str]
 PROFILE_VERSION: int
+#: Names of the AR(2) status codes (``Ar2Result.status``), indexed by code.
+AR2_STATUS_NAMES: list[str]
 
 _F64 = npt.NDArray[np.float64]
 
@@ -247,3 +252,34 @@ def ews(
     ac1_window: int,
 ) -> _F64: ...
 def wasserstein_distance(u: npt.ArrayLike, v: npt.ArrayLike) -> float: ...
+
+@final
+class Ar2Result:
+    @property
+    def a1(self) -> _F64: ...
+    @property
+    def a2(self) -> _F64: ...
+    @property
+    def intercept(self) -> _F64: ...
+    @property
+    def modulus(self) -> _F64: ...
+    @property
+    def frequency(self) -> _F64: ...
+    @property
+    def rms(self) -> _F64: ...
+    @property
+    def status(self) -> npt.NDArray[np.uint8]: ...
+    @property
+    def indicator(self) -> _F64: ...
+    def __len__(self) -> int: ...
+    def to_dict(self) -> dict[str, npt.NDArray[Any]]: ...
+
+def rolling_ar2(
+    values: npt.ArrayLike,
+    levels: npt.ArrayLike | None = None,
+    *,
+    window: int,
+    lag: int,
+    trend: str = "constant",
+    min_rms_fraction: float = 0.0,
+) -> Ar2Result: ...

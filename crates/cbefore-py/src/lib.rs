@@ -3,6 +3,7 @@
 //! batch calls.
 #![forbid(unsafe_code)]
 
+mod ar2;
 mod convert;
 mod errors;
 mod functions;
@@ -26,5 +27,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<monitor::Monitor>()?;
     m.add_class::<monitor::StreamMonitor>()?;
     functions::register(m)?;
+    ar2::register(m)?;
     Ok(())
 }
