@@ -5,8 +5,11 @@
 //! step runs the full chain (9 detectors x 2 W1 distances for the paper's presets).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
 
-use cbefore_core::{Monitor, MonitorConfig, MotorLayout, Reference, SignalReferences};
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use cbefore_core::{
+    Ac1Window, Ar2Config, Ar2Trend, Ar2Window, Monitor, MonitorConfig, MotorLayout, Reference,
+    SignalReferences,
+};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 
 /// xorshift64*: deterministic inputs without a dependency.
 struct Rng(u64);
@@ -111,5 +114,46 @@ fn bench_setup(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_step, bench_w1, bench_setup);
+fn bench_indicators(c: &mut Criterion) {
+    // Per-sample cost of one indicator on one signal: AC1 over the paper's 50 samples against
+    // the AR(2) root modulus over its default window (625 samples, lag 5), both trends, on the
+    // same roll difference of the synthetic rotor speeds. Blocks of 10 000 steps, so the
+    // exact recomputes (every window) are included in the mean.
+    let v: Vec<f64> = rotor_speeds(10_000, 11)
+        .iter()
+        .map(|s| (s[2] + s[3]) - (s[0] + s[1]))
+        .collect();
+    let mut g = c.benchmark_group("indicator_step");
+    g.throughput(Throughput::Elements(v.len() as u64));
+    let mut ac1 = Ac1Window::new(50).expect("ac1");
+    g.bench_function("ac1/50", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for &x in &v {
+                acc += ac1.step(std::hint::black_box(x));
+            }
+            acc
+        })
+    });
+    for trend in [Ar2Trend::Constant, Ar2Trend::None] {
+        let config = Ar2Config {
+            trend,
+            min_rms_fraction: 1e-3,
+            ..Ar2Config::default()
+        };
+        let mut ar2 = Ar2Window::new(config).expect("ar2");
+        g.bench_function(format!("ar2/625/lag5/{}", trend.name()), |b| {
+            b.iter(|| {
+                let mut acc = 0.0;
+                for &x in &v {
+                    acc += ar2.step(std::hint::black_box(x), 16_600.0).indicator();
+                }
+                acc
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_step, bench_w1, bench_setup, bench_indicators);
 criterion_main!(benches);
