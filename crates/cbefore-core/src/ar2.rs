@@ -497,35 +497,39 @@ impl Ar2Window {
         let cpq = e.pq.value() - sp * uq;
         let cpy = e.py.value() - sp * uy;
         let cqy = e.qy.value() - sq * uy;
-        let det_c = cpp * cqq - cpq * cpq;
-        match self.config.trend {
-            Ar2Trend::Constant => {
-                if !(cpp > 0.0 && cqq > 0.0 && det_c > SINGULAR_REL * cpp * cqq) {
-                    return None;
-                }
-                let a1 = (cpy * cqq - cqy * cpq) / det_c;
-                let a2 = (cpp * cqy - cpq * cpy) / det_c;
-                // c = mean(y) - a1 mean(p) - a2 mean(q), in unshifted coordinates.
-                let c = self.shift * (1.0 - a1 - a2) + uy - a1 * up - a2 * uq;
-                Some((a1, a2, c))
-            }
-            Ar2Trend::None => {
-                // Raw normal matrix G = C + m u u^T (u = unshifted means), solved by Cramer's
-                // rule with the m^2 terms of det and numerators cancelled analytically.
-                let (mp, mq, my) = (self.shift + up, self.shift + uq, self.shift + uy);
-                let gpp = cpp + m * mp * mp;
-                let gqq = cqq + m * mq * mq;
-                let det = det_c + m * (mp * mp * cqq + mq * mq * cpp - 2.0 * mp * mq * cpq);
-                if !(gpp > 0.0 && gqq > 0.0 && det > SINGULAR_REL * gpp * gqq) {
-                    return None;
-                }
-                let num1 = cpy * cqq - cqy * cpq
-                    + m * (mq * (cpy * mq - cqy * mp) + my * (mp * cqq - mq * cpq));
-                let num2 = cpp * cqy - cpq * cpy
-                    + m * (my * (mq * cpp - mp * cpq) + mp * (mp * cqy - mq * cpy));
-                Some((num1 / det, num2 / det, 0.0))
-            }
+        // Without an intercept the normal matrix is G = C + m u u^T (u = unshifted means);
+        // with one, G = C (u = 0).
+        let (mp, mq, my) = match self.config.trend {
+            Ar2Trend::None => (self.shift + up, self.shift + uq, self.shift + uy),
+            Ar2Trend::Constant => (0.0, 0.0, 0.0),
+        };
+        // Scale G to a unit diagonal, D^-1 G D^-1 with D = diag(sqrt(G11), sqrt(G22)): every
+        // product below is then bounded by the data's scale, never its square (no overflow up
+        // to MAX_ABS_INPUT), and the scaled determinant is Hadamard's ratio det G / (G11 G22).
+        let dp = libm::sqrt(cpp + m * mp * mp);
+        let dq = libm::sqrt(cqq + m * mq * mq);
+        if !(dp > 0.0 && dq > 0.0) {
+            return None;
         }
+        let (cpp, cqq, cpq) = (cpp / dp / dp, cqq / dq / dq, cpq / dp / dq);
+        let (cpy, cqy, mp, mq) = (cpy / dp, cqy / dq, mp / dp, mq / dq);
+        // Cramer's rule on G a = b, b = c + m u my, with the m^2 terms of the determinant and
+        // the numerators cancelled analytically (they vanish identically).
+        let det = cpp * cqq - cpq * cpq + m * (mp * mp * cqq + mq * mq * cpp - 2.0 * mp * mq * cpq);
+        if det.is_nan() || det <= SINGULAR_REL {
+            return None;
+        }
+        let num1 =
+            cpy * cqq - cqy * cpq + m * (mq * (cpy * mq - cqy * mp) + my * (mp * cqq - mq * cpq));
+        let num2 =
+            cpp * cqy - cpq * cpy + m * (my * (mq * cpp - mp * cpq) + mp * (mp * cqy - mq * cpy));
+        let (a1, a2) = (num1 / det / dp, num2 / det / dq);
+        let c = match self.config.trend {
+            // c = mean(y) - a1 mean(p) - a2 mean(q), in unshifted coordinates.
+            Ar2Trend::Constant => self.shift * (1.0 - a1 - a2) + uy - a1 * up - a2 * uq,
+            Ar2Trend::None => 0.0,
+        };
+        Some((a1, a2, c))
     }
 
     fn recompute(&mut self) {
@@ -731,6 +735,40 @@ mod tests {
             let after: Vec<Ar2Status> = (0..6).map(|i| w.step(i as f64, 1.0).status).collect();
             assert_eq!(&after[..4], &[Ar2Status::Flat; 4], "{after:?}");
             assert_ne!(after[4], Ar2Status::Flat);
+        }
+    }
+
+    #[test]
+    fn scale_invariant_up_to_the_input_limit() {
+        // The fit of c * v equals the fit of v (intercept times c) from 1e-140 to 1e140: the
+        // solve never squares a moment, so nothing overflows or underflows below 1e150.
+        let xs: Vec<f64> = (0..400)
+            .map(|t| libm::sin(t as f64 * 0.37) + 0.3 * libm::cos(t as f64 * 1.9 + 0.5) + 0.1)
+            .collect();
+        for trend in [Ar2Trend::None, Ar2Trend::Constant] {
+            let base = run(config(200, 3, trend), &xs);
+            assert!(matches!(
+                base.status,
+                Ar2Status::Oscillatory | Ar2Status::RealRoots
+            ));
+            for scale in [1e-140, 1e-20, 1e20, 1e140] {
+                let scaled: Vec<f64> = xs.iter().map(|x| x * scale).collect();
+                let out = run(config(200, 3, trend), &scaled);
+                assert_eq!(out.status, base.status, "{scale:e}");
+                assert!(
+                    (out.a1 - base.a1).abs() < 1e-12,
+                    "{scale:e} {out:?} {base:?}"
+                );
+                assert!((out.a2 - base.a2).abs() < 1e-12, "{scale:e}");
+                assert!(
+                    (out.intercept / scale - base.intercept).abs() < 1e-12,
+                    "{scale:e}"
+                );
+                assert!(
+                    (out.rms / scale - base.rms).abs() < 1e-12 * base.rms,
+                    "{scale:e}"
+                );
+            }
         }
     }
 
