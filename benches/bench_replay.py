@@ -14,13 +14,10 @@ Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500]``.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 import warnings
 from pathlib import Path
-
-os.environ["MAVLINK20"] = "1"
 
 import cbefore
 from cbefore.commands.replay import push_chunked

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import select
 import socket
 import threading
@@ -30,8 +29,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
-
-os.environ["MAVLINK20"] = "1"
 
 from cbefore.sim import Flight, simulate
 from cbefore.sources.mavlink import load_dialect

@@ -341,7 +341,7 @@ class Daemon:
         self.events_path = tmp / f"events_{time.monotonic_ns()}.jsonl"
         self.err_path = tmp / f"stderr_{time.monotonic_ns()}.txt"
         self._err = self.err_path.open("wb")
-        env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")  # MAVLINK20: the daemon sets it
         cmd = [sys.executable, "-m", "cbefore", "monitor", "--connect", connect]
         cmd += ["--events", str(self.events_path), *args]
         self.proc = subprocess.Popen(
@@ -849,11 +849,15 @@ def test_signing_key_sources(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--tick-ms", "0"], "--tick-ms must be 1..50"),
-        (["--udp-rcvbuf", "100"], "--udp-rcvbuf must be 4096"),
-        (["--link-timeout", "0"], "must be positive"),
-        (["--require-signed"], "--require-signed needs"),
-        (["--signing-link-id", "300"], "--signing-link-id must be 0..255"),
+        (["--tick-ms", "0"], "--tick-ms: tick_s must be >= 0.001 and <= 0.05 s"),
+        (["--tick-ms", "60"], "--tick-ms: tick_s must be >= 0.001 and <= 0.05 s"),
+        (["--udp-rcvbuf", "100"], "--udp-rcvbuf: udp_rcvbuf must be 4096..268435456"),
+        (["--link-timeout", "0"], "--link-timeout: link_timeout_s must be > 0"),
+        (["--attitude-rate", "-1"], "--attitude-rate: attitude_hz must be > 0"),
+        (["--require-signed"], "--require-signed: require_signed needs a signing key"),
+        (["--signing-link-id", "300"], "--signing-link-id: signing_link_id must be 0..255"),
+        (["--target-system", "0"], "--target-system: target_system must be 1..255"),
+        (["--max-runtime", "0"], "--max-runtime: max_runtime_s must be > 0"),
         (["--connect", "bogus"], "expected udpin:HOST:PORT"),
     ],
 )

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import struct
 from pathlib import Path
 from typing import Any
@@ -260,7 +259,6 @@ def test_csv_round_trip(tmp_path: Path) -> None:
 
 def _tlog_messages(path: Path) -> list[tuple[int, Any]]:
     """Walks [8-byte big-endian us][MAVLink 2 frame] records, decoding with the dialect."""
-    os.environ["MAVLINK20"] = "1"
     from cbefore.sources.mavlink import load_dialect
 
     mav = load_dialect().MAVLink(None)

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import cbefore
-from cbefore.daemon.core import DaemonConfig
+from cbefore.daemon.config import DaemonConfig, DaemonConfigError
 from cbefore.daemon.link import DEFAULT_CONNECT, UDP_RCVBUF_BYTES, parse_connect
 from cbefore.daemon.runner import RunnerOptions, run_daemon
 from cbefore.errors import ConfigError
@@ -164,43 +164,47 @@ def load_signing_key(hex_key: str | None, key_file: str | None) -> bytes | None:
     return None
 
 
-def _id(value: int | None, what: str, lo: int = 1) -> int | None:
-    if value is not None and not lo <= value <= 255:
-        raise ConfigError(f"{what} must be {lo}..255, got {value}")
-    return value
+#: DaemonConfig / RunnerOptions field -> the option that sets it (for error messages).
+_OPTION_OF = {
+    "target_system": "--target-system",
+    "tick_s": "--tick-ms",
+    "attitude_hz": "--attitude-rate",
+    "link_timeout_s": "--link-timeout",
+    "source_system": "--source-system",
+    "signing_link_id": "--signing-link-id",
+    "require_signed": "--require-signed",
+    "udp_rcvbuf": "--udp-rcvbuf",
+    "max_runtime_s": "--max-runtime",
+}
 
 
 def build_options(args: argparse.Namespace) -> RunnerOptions:
-    """Runner options from parsed arguments (validated)."""
+    """Runner options from parsed arguments; the checks are :class:`DaemonConfig`'s and
+    :class:`RunnerOptions`'s, their errors name the option."""
     spec = parse_connect(args.connect, args.baud)
-    if not 1.0 <= args.tick_ms <= 50.0:
-        raise ConfigError("--tick-ms must be 1..50 (the gap must show within 100 ms)")
-    if args.attitude_rate <= 0 or args.link_timeout <= 0:
-        raise ConfigError("--attitude-rate and --link-timeout must be positive")
-    if not 4096 <= args.udp_rcvbuf <= 256 << 20:
-        raise ConfigError("--udp-rcvbuf must be 4096..268435456 bytes")
-    cfg = DaemonConfig(
-        target_system=_id(args.target_system, "--target-system"),
-        tick_s=args.tick_ms / 1000.0,
-        attitude_hz=args.attitude_rate,
-        link_timeout_s=args.link_timeout,
-        announce_before_vehicle=spec.kind == "udpout",
-    )
-    link_id = _id(args.signing_link_id, "--signing-link-id", 0)
     key = load_signing_key(args.signing_key, args.signing_key_file)
-    if args.require_signed and key is None:
-        raise ConfigError("--require-signed needs --signing-key or --signing-key-file")
-    return RunnerOptions(
-        spec=spec,
-        events=args.events,
-        source_system=_id(args.source_system, "--source-system"),
-        signing_key=key,
-        signing_link_id=link_id or 0,
-        require_signed=args.require_signed,
-        config=cfg,
-        max_runtime_s=args.max_runtime,
-        udp_rcvbuf=args.udp_rcvbuf,
-    )
+    try:
+        cfg = DaemonConfig(
+            target_system=args.target_system,
+            tick_s=args.tick_ms / 1000.0,
+            attitude_hz=args.attitude_rate,
+            link_timeout_s=args.link_timeout,
+            announce_before_vehicle=spec.kind == "udpout",
+        )
+        return RunnerOptions(
+            spec=spec,
+            events=args.events,
+            source_system=args.source_system,
+            signing_key=key,
+            signing_link_id=args.signing_link_id,
+            require_signed=args.require_signed,
+            config=cfg,
+            max_runtime_s=args.max_runtime,
+            udp_rcvbuf=args.udp_rcvbuf,
+        )
+    except DaemonConfigError as e:
+        option = _OPTION_OF.get(e.field)
+        raise ConfigError(f"{option}: {e}" if option else str(e)) from e
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,40 +5,51 @@ the rotor speeds on the sender's clock to :class:`cbefore.StreamMonitor` and pub
 monitor says as its own MAVLink component (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT) and as a
 JSONL event log. See ``docs/deployment.md``.
 
-Layout: :mod:`cbefore.daemon.core` holds every decision (which heartbeat is the autopilot, when
-to request streams, state -> messages, rate limiting, de-duplication, the sender-clock timer) as
-plain classes with time passed in; :mod:`cbefore.daemon.link` parses connection strings and
-opens/reopens pymavlink connections; :mod:`cbefore.daemon.runner` is the thin I/O loop.
+Layout, one concept per module; every decision is a plain class with time passed in:
+
+* :mod:`~cbefore.daemon.core`: :class:`DaemonCore`, messages and timer calls in, actions out;
+* :mod:`~cbefore.daemon.actions`: the actions (messages to send, log lines, notices);
+* :mod:`~cbefore.daemon.vehicle`: which HEARTBEAT is the autopilot, what to request of it;
+* :mod:`~cbefore.daemon.requester`: SET_MESSAGE_INTERVAL requests and their COMMAND_ACKs;
+* :mod:`~cbefore.daemon.limiter`: STATUSTEXT rate limit and de-duplication;
+* :mod:`~cbefore.daemon.states`, :mod:`~cbefore.daemon.texts`: state codes on the wire, texts;
+* :mod:`~cbefore.daemon.clock`: the sender clock between samples;
+* :mod:`~cbefore.daemon.config`: :class:`DaemonConfig` and its checks;
+* :mod:`~cbefore.daemon.events`: the JSONL event log;
+* :mod:`~cbefore.daemon.link`: connection strings, pymavlink connections (I/O);
+* :mod:`~cbefore.daemon.runner`: the thin I/O loop.
 """
 
 from __future__ import annotations
 
-from cbefore.daemon.core import (
-    DAEMON_STATES,
+from cbefore.daemon.actions import (
     Action,
-    DaemonConfig,
-    DaemonCore,
     Event,
+    Fatal,
     Heartbeat,
     NamedValue,
     Notice,
-    SenderTimer,
     SetMessageInterval,
     StatusText,
-    StatusTextLimiter,
-    StreamRequester,
-    Vehicle,
-    classify_heartbeat,
-    state_message,
 )
+from cbefore.daemon.clock import SenderTimer
+from cbefore.daemon.config import DaemonConfig, DaemonConfigError
+from cbefore.daemon.core import DaemonCore
+from cbefore.daemon.limiter import StatusTextLimiter
 from cbefore.daemon.link import LinkSpec, parse_connect
+from cbefore.daemon.requester import StreamRequester
+from cbefore.daemon.states import DAEMON_STATES, heartbeat_status, state_code
+from cbefore.daemon.texts import state_message
+from cbefore.daemon.vehicle import Vehicle, VehicleFinder, classify_heartbeat
 
 __all__ = [
     "DAEMON_STATES",
     "Action",
     "DaemonConfig",
+    "DaemonConfigError",
     "DaemonCore",
     "Event",
+    "Fatal",
     "Heartbeat",
     "LinkSpec",
     "NamedValue",
@@ -49,7 +60,10 @@ __all__ = [
     "StatusTextLimiter",
     "StreamRequester",
     "Vehicle",
+    "VehicleFinder",
     "classify_heartbeat",
+    "heartbeat_status",
     "parse_connect",
+    "state_code",
     "state_message",
 ]

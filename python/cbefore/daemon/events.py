@@ -14,9 +14,68 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
-__all__ = ["EventLog"]
+if TYPE_CHECKING:
+    import cbefore
+    from cbefore.daemon.actions import StatusText
+
+__all__ = ["EventLog", "finite", "finite_list", "state_record"]
+
+
+def finite(x: float | None) -> float | None:
+    """``x`` as a float, None when it is None or not finite."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def finite_list(xs: list[float]) -> list[float | None]:
+    """:func:`finite` of each value."""
+    return [finite(x) for x in xs]
+
+
+def state_record(
+    *,
+    state: str,
+    prev: str,
+    reason: str | None,
+    t: float | None,
+    mono: float,
+    recv_mono: float | None,
+    esc_time_us: int | None,
+    dt_loc: float | None,
+    result: cbefore.StepResult | None,
+    stream: cbefore.StreamMonitor,
+    severity: int,
+    alert: StatusText | None,
+) -> dict[str, Any]:
+    """The ``state`` line of a change to ``state`` (docs/deployment.md lists the fields):
+    ``result`` is the monitor's step that caused it (None for a change the daemon decided: gap
+    timer, link lost, no telemetry), ``severity`` that of its STATUSTEXT, ``alert`` the STATUSTEXT
+    sent (None when rate-limited)."""
+    r = result
+    return {
+        "event": "state",
+        "t": finite(t),
+        "mono": mono,
+        "recv_mono": recv_mono,
+        "esc_time_us": esc_time_us,
+        "state": state,
+        "prev": prev,
+        "reason": reason,
+        "dt_loc": finite(dt_loc),
+        "window_probability": finite_list(r.window_probability) if r is not None else None,
+        "posterior": [finite_list(p) for p in r.posterior] if r is not None else None,
+        "ews": finite_list(r.ews) if r is not None else None,
+        "sample": r.sample if r is not None else None,
+        "health": stream.health,
+        "rate_hz": finite(stream.measured_rate_hz),
+        "recent_rate_hz": finite(stream.recent_rate_hz),
+        "alert": alert.text if alert is not None else None,
+        "severity": severity,
+    }
 
 
 def _clean(x: Any) -> Any:

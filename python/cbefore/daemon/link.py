@@ -14,7 +14,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import ipaddress
-import os
 import socket
 import warnings
 from dataclasses import dataclass
@@ -132,8 +131,7 @@ class Link:
         udp_rcvbuf: int = UDP_RCVBUF_BYTES,
     ) -> None:
         self.spec = spec
-        os.environ["MAVLINK20"] = "1"
-        load_dialect()  # registers pymavlink.dialects.v20.cbefore
+        load_dialect()  # registers pymavlink.dialects.v20.cbefore, sets MAVLINK20 for mavutil
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             from pymavlink import mavutil

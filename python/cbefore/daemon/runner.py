@@ -23,14 +23,9 @@ from types import FrameType
 from typing import Any
 
 import cbefore
-from cbefore.daemon.core import (
-    MAV_AUTOPILOT_INVALID,
-    MAV_CMD_SET_MESSAGE_INTERVAL,
-    MAV_COMP_ID_ONBOARD_COMPUTER,
-    MAV_TYPE_ONBOARD_CONTROLLER,
+from cbefore import mavlink_ids as mav
+from cbefore.daemon.actions import (
     Action,
-    DaemonConfig,
-    DaemonCore,
     Event,
     Fatal,
     Heartbeat,
@@ -39,6 +34,8 @@ from cbefore.daemon.core import (
     SetMessageInterval,
     StatusText,
 )
+from cbefore.daemon.config import DaemonConfig, DaemonConfigError, check_range
+from cbefore.daemon.core import DaemonCore
 from cbefore.daemon.events import EventLog
 from cbefore.daemon.link import UDP_RCVBUF_BYTES, Link, LinkClosed, LinkSpec
 from cbefore.errors import ConfigError
@@ -75,21 +72,46 @@ class LatencyHistogram:
         return float(self.max_us)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RunnerOptions:
-    """What :func:`run_daemon` needs besides the profile."""
+    """What :func:`run_daemon` needs besides the profile, checked at construction
+    (:class:`~cbefore.daemon.config.DaemonConfigError` names a bad field)."""
 
     spec: LinkSpec
+    #: Event log path (JSON lines appended), None for none.
     events: str | None = None
+    #: System id of what the daemon sends, 1..255 (None: the autopilot's).
     source_system: int | None = None
+    #: MAVLink 2 signing key, 32 bytes (None: nothing is signed).
     signing_key: bytes | None = None
+    #: Signing link id, 0..255.
     signing_link_id: int = 0
-    # With a signing key: drop incoming messages that are not signed with it (pymavlink drops
-    # badly signed ones whenever signing is set up).
+    #: With a signing key: drop incoming messages that are not signed with it (pymavlink drops
+    #: badly signed ones whenever signing is set up).
     require_signed: bool = False
     config: DaemonConfig | None = None
+    #: Stop after this many seconds, > 0 (None: run until SIGINT/SIGTERM).
     max_runtime_s: float | None = None
+    #: UDP receive buffer asked of the kernel, 4096..268435456 bytes.
     udp_rcvbuf: int = UDP_RCVBUF_BYTES
+
+    def __post_init__(self) -> None:
+        for name, value, lo in (
+            ("source_system", self.source_system, 1),
+            ("signing_link_id", self.signing_link_id, 0),
+        ):
+            if value is not None and not lo <= value <= 255:
+                raise DaemonConfigError(name, f"{name} must be {lo}..255, got {value}")
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise DaemonConfigError("signing_key", "signing_key must be 32 bytes")
+        if self.require_signed and self.signing_key is None:
+            raise DaemonConfigError("require_signed", "require_signed needs a signing key")
+        if self.max_runtime_s is not None:
+            check_range("max_runtime_s", self.max_runtime_s, 0.0, math.inf, "s")
+        if not 4096 <= self.udp_rcvbuf <= 256 << 20:
+            raise DaemonConfigError(
+                "udp_rcvbuf", f"udp_rcvbuf must be 4096..268435456 bytes, got {self.udp_rcvbuf}"
+            )
 
 
 class _Stop:
@@ -134,7 +156,7 @@ class _Runner:
             link = Link(
                 self.opts.spec,
                 self._source_system(),
-                MAV_COMP_ID_ONBOARD_COMPUTER,
+                mav.MAV_COMP_ID_ONBOARD_COMPUTER,
                 udp_rcvbuf=self.opts.udp_rcvbuf,
             )
         except (OSError, ConnectionError) as e:
@@ -168,8 +190,7 @@ class _Runner:
                     "drops telemetry sooner; raise net.core.rmem_max (docs/deployment.md)"
                 )
         self.events.write(rec)
-        if self.core.requester is not None:
-            self.core.requester.restart()
+        self.execute(self.core.on_link_opened(now))
 
     def _drop_link(self, now: float, why: str) -> None:
         if self.link is not None:
@@ -197,30 +218,30 @@ class _Runner:
                 self._send(link, a)
 
     def _send(self, link: Link, a: Action) -> None:
-        mav = link.mav
+        out = link.mav
         v = self.core.vehicle
         if v is not None and self.opts.source_system is None:
-            mav.srcSystem = v.sysid
+            out.srcSystem = v.sysid
         try:
             if isinstance(a, StatusText):
-                mav.statustext_send(a.severity, a.text.encode("ascii"))
+                out.statustext_send(a.severity, a.text.encode("ascii"))
                 self.last_sent_mono = time.monotonic()
             elif isinstance(a, NamedValue):
                 ms = int((time.monotonic() - self.start) * 1000) & 0xFFFFFFFF
-                mav.named_value_float_send(ms, a.name.encode("ascii"), a.value)
+                out.named_value_float_send(ms, a.name.encode("ascii"), a.value)
             elif isinstance(a, Heartbeat):
-                mav.heartbeat_send(
-                    MAV_TYPE_ONBOARD_CONTROLLER,
-                    MAV_AUTOPILOT_INVALID,
+                out.heartbeat_send(
+                    mav.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mav.MAV_AUTOPILOT_INVALID,
                     0,
                     a.custom_mode,
                     a.system_status,
                 )
             elif isinstance(a, SetMessageInterval):
-                mav.command_long_send(
+                out.command_long_send(
                     a.target_system,
                     a.target_component,
-                    MAV_CMD_SET_MESSAGE_INTERVAL,
+                    mav.MAV_CMD_SET_MESSAGE_INTERVAL,
                     0,
                     float(a.message_id),
                     float(a.interval_us),

@@ -45,12 +45,6 @@ __all__ = [
 #: Receive-time origin of written tlogs: 2024-01-01T00:00:00Z (seconds since the Unix epoch).
 TLOG_EPOCH_S = 1_704_067_200
 _TS = struct.Struct(">Q")
-_MAV_TYPE_QUADROTOR = 2
-_MAV_AUTOPILOT_GENERIC = 0
-_ARMED = 128
-_CUSTOM_MODE_ENABLED = 1
-_MAV_STATE_ACTIVE = 4
-_MAV_STATE_STANDBY = 3
 
 
 def labels_path(path: str | os.PathLike[str]) -> Path:
@@ -110,7 +104,7 @@ def _battery(flight: Flight) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]
 
 def write_tlog(flight: Flight, path: str | os.PathLike[str]) -> Path:
     """Writes the flight as a MAVLink 2 tlog (see the module docstring)."""
-    os.environ["MAVLINK20"] = "1"
+    from cbefore import mavlink_ids as ids
     from cbefore.sources.mavlink import load_dialect
 
     dialect = load_dialect()
@@ -135,11 +129,12 @@ def write_tlog(flight: Flight, path: str | os.PathLike[str]) -> Path:
         while ti >= next_hb:
             armed = bool(flight.armed[i])
             hb = mav.heartbeat_encode(
-                _MAV_TYPE_QUADROTOR,
-                _MAV_AUTOPILOT_GENERIC,
-                (_ARMED if armed else 0) | _CUSTOM_MODE_ENABLED,
+                ids.MAV_TYPE_QUADROTOR,
+                ids.MAV_AUTOPILOT_GENERIC,
+                (ids.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+                | ids.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                 0,
-                _MAV_STATE_ACTIVE if armed else _MAV_STATE_STANDBY,
+                ids.MAV_STATE_ACTIVE if armed else ids.MAV_STATE_STANDBY,
             )
             chunks.append(_TS.pack(base_us + round(next_hb * 1e6)) + hb.pack(mav))
             next_hb += 1.0

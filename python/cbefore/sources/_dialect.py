@@ -27,13 +27,25 @@ from types import ModuleType
 
 from cbefore.errors import CbeforeError
 
-__all__ = ["DIALECT_NAME", "cache_dir", "dialect_xml_path", "load_dialect"]
+__all__ = ["DIALECT_NAME", "cache_dir", "dialect_xml_path", "load_dialect", "use_mavlink2"]
 
 #: Name the generated module is registered under (``pymavlink.dialects.v20.<name>``).
 DIALECT_NAME = "cbefore"
 
 _LOCK = threading.Lock()
 _MODULE: ModuleType | None = None
+
+
+def use_mavlink2() -> None:
+    """Makes pymavlink speak MAVLink 2: sets ``MAVLINK20=1`` in this process's environment.
+
+    pymavlink has no other switch: ``mavutil`` reads the variable when it is imported and in
+    every ``set_dialect()`` (``mavlink_connection(dialect=...)`` calls it) to choose between
+    ``pymavlink.dialects.v10`` and ``v20``; cbefore's dialect exists only as v20. It is process
+    wide, so it is set here, where the dialect is loaded (:func:`load_dialect` calls it before
+    importing pymavlink), and nowhere at import time.
+    """
+    os.environ["MAVLINK20"] = "1"
 
 
 def dialect_xml_path() -> Path:
@@ -139,17 +151,18 @@ def load_dialect() -> ModuleType:
 
     Has everything of ``ardupilotmega`` plus ``ESC_STATUS`` (#291). It is also registered as
     ``pymavlink.dialects.v20.cbefore``, so ``mavutil.mavlink_connection(..., dialect="cbefore")``
-    works after this call. Writing a tlog with it::
+    works after this call, which also makes pymavlink speak MAVLink 2 (:func:`use_mavlink2`).
+    Writing a tlog with it::
 
         mav = load_dialect().MAVLink(file, srcSystem=1)
         msg = mav.esc_status_encode(0, time_usec, [r0, r1, r2, r3], [0.0] * 4, [0.0] * 4)
         file.write(struct.pack(">Q", t_us) + msg.pack(mav))
     """
     global _MODULE
+    use_mavlink2()  # on every call: a caller imports mavutil next and relies on it
     with _LOCK:
         if _MODULE is not None:
             return _MODULE
-        os.environ["MAVLINK20"] = "1"
         import pymavlink
 
         xml_dir = _pymavlink_xml_dir()
