@@ -1,7 +1,7 @@
 """Receipt-to-alert latency and CPU use of ``cbefore monitor`` at 500 Hz ESC telemetry.
 
 Runs the real daemon (``python -m cbefore monitor`` subprocess) against the fake autopilot of
-``tests/fake_autopilot.py`` streaming simulated yaw-LOC flights in real time (PX4 style:
+``tests/support/fake_autopilot.py`` streaming simulated yaw-LOC flights in real time (PX4 style:
 ESC_STATUS at 500 Hz + ATTITUDE 50 Hz over UDP on loopback), and reports:
 
 * end to end (state changes caused by a packet; degraded comes from the gap timer): fake autopilot sends the ESC_STATUS packet that triggers a state change ->
@@ -35,7 +35,7 @@ from cbefore.profiles import save_profile
 from cbefore.sim import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from fake_autopilot import FakeAutopilot, free_udp_port
+from support.fake_autopilot import FakeAutopilot, free_udp_port
 
 LAYOUT = "betaflight-quadx"
 CLK_TCK = os.sysconf("SC_CLK_TCK")

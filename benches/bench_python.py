@@ -1,5 +1,5 @@
 """Python-side benchmark of the engine: Monitor.step per sample, Monitor.run on an (N, 4) array,
-and the plain per-sample numpy/scipy chain (tests/plain_chain.py) on the same CineGo data.
+and the plain per-sample numpy/scipy chain (tests/support/plain_chain.py) on the same CineGo data.
 
     python benches/bench_python.py            # N = 20000 for cbefore, 1500 for the plain chain
     python benches/bench_python.py --quick    # N = 4000 / 1000
@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import cbefore
-from plain_chain import PlainConfig, PlainMonitor, loc_like_rpm
+from support.plain_chain import PlainConfig, PlainMonitor, loc_like_rpm
 
 
 def best_of(repeat: int, fn) -> float:

@@ -10,13 +10,14 @@ import pytest
 
 import cbefore
 from cbefore.profiles import save_profile
-from test_daemon import Daemon, _calibrated
+from support.flights import calibrated_profile
+from support.harness import Daemon
 
 
 @pytest.fixture(scope="session")
 def profile() -> cbefore.Profile:
     """The {u_p, u_q} CineGo profile calibrated on four simulated nominal flights."""
-    return _calibrated()
+    return calibrated_profile()
 
 
 @pytest.fixture(scope="session")
@@ -30,7 +31,7 @@ def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFact
 @pytest.fixture(scope="session")
 def profile_200() -> cbefore.Profile:
     """The same calibration at 200 Hz (ArduPilot's ESC telemetry rate)."""
-    return _calibrated(rate_hz=200.0)
+    return calibrated_profile(rate_hz=200.0)
 
 
 @pytest.fixture(scope="session")

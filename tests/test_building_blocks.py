@@ -15,7 +15,7 @@ from scipy import integrate
 from scipy import stats as sps
 
 import cbefore
-from plain_chain import Ref, eq2_betaflight, layout_matrix
+from support.plain_chain import Ref, eq2_betaflight, layout_matrix
 
 RNG = np.random.default_rng(20260101)
 

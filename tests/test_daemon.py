@@ -1,24 +1,19 @@
 """Tests of ``cbefore monitor``: the core logic with time passed in, then the real daemon.
 
 The end-to-end tests run ``python -m cbefore monitor`` as a subprocess against
-``tests/fake_autopilot.py`` (pymavlink, UDP/TCP on loopback, simulated flights, mostly
+``tests/support/fake_autopilot.py`` (pymavlink, UDP/TCP on loopback, simulated flights, mostly
 accelerated: sender timestamps advance at flight time while packets go out faster) and check
 what comes back over the same link (STATUSTEXT, NAMED_VALUE_FLOAT, HEARTBEAT) and the event log.
-The profile is calibrated on simulated nominal flights with the u_p/u_q stack (u_r's AC1 does
-not rise on the simulator).
+The profile is :func:`support.flights.calibrated_profile` (the ``profile`` fixture).
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
-import os
 import random
 import select
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -48,44 +43,11 @@ from cbefore.daemon import (
 )
 from cbefore.errors import ConfigError
 from cbefore.sim import simulate
-from cbefore.sources.mavlink import load_dialect
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
-from fault_proxy import Fault, FaultProxy, Window
-
-LAYOUT = "betaflight-quadx"
-LATE_MANOEUVRE = {"manoeuvre_start_s": 8.0}
-
-
-# ---------------------------------------------------------------------------- fixtures
-def _calibrated(rate_hz: float = 500.0) -> cbefore.Profile:
-    flights = [simulate("nominal", "cinego", s, rate_hz=rate_hz) for s in range(100, 104)]
-    probe = cbefore.Profile.from_preset(
-        "cinego",
-        layout=LAYOUT,
-        nominal={"u_p": [0.0, 0.5], "u_q": [0.0, 0.5]},
-        signals=["u_p", "u_q"],
-        rate_hz=rate_hz,
-    )
-    _, ma, ac = probe.ews_specs[0]
-    e = np.concatenate(
-        [
-            np.asarray(cbefore.ews(f.rpm, layout=LAYOUT, detrend_window=ma, ac1_window=ac))[
-                (f.t_s > 1.5) & (f.rpm.mean(axis=1) > 3000)
-            ]
-            for f in flights
-        ]
-    )
-    nominal = {sig: e[:, k][np.isfinite(e[:, k])] for k, sig in enumerate(("u_p", "u_q"))}
-    return cbefore.Profile.from_preset(
-        "cinego",
-        layout=LAYOUT,
-        nominal=nominal,
-        signals=["u_p", "u_q"],
-        settle_time_s=1.0,
-        rate_hz=rate_hz,
-    )
+from support.core_messages import CoreMessages, core_with_vehicle, drive, state_changes
+from support.fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
+from support.fault_proxy import Fault, FaultProxy, Window
+from support.flights import LATE_MANOEUVRE, LAYOUT
+from support.harness import Daemon, assert_warned_before_loc, play_out, wait_for
 
 
 @pytest.fixture(scope="module")
@@ -196,68 +158,9 @@ def test_parse_connect_loopback_default() -> None:
             parse_connect(bad)
 
 
-class _Msgs:
-    """Real pymavlink messages (encoded and decoded with the dialect) for the core tests."""
-
-    def __init__(self, sysid: int = 1) -> None:
-        self.mod = load_dialect()
-        self.tx = self.mod.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.rx = self.mod.MAVLink(None)
-
-    def _rt(self, msg: Any) -> Any:
-        return self.rx.decode(bytearray(msg.pack(self.tx)))
-
-    def heartbeat(self, autopilot: int = 12, armed: bool = True) -> Any:
-        return self._rt(self.tx.heartbeat_encode(2, autopilot, 129 if armed else 1, 0, 4))
-
-    def esc(self, t_s: float, rpm: Any) -> Any:
-        r = [int(x) for x in rpm]
-        return self._rt(self.tx.esc_status_encode(0, int(t_s * 1e6), r, [0.0] * 4, [0.0] * 4))
-
-    def ack(self, result: int = 0) -> Any:
-        return self._rt(self.tx.command_ack_encode(511, result))
-
-
-def _core_with_vehicle(profile: cbefore.Profile) -> tuple[DaemonCore, _Msgs]:
-    """A daemon core that has heard the PX4 vehicle's HEARTBEAT at local time 0."""
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    core.on_message(msgs.heartbeat(), 0.0)
-    return core, msgs
-
-
-def _drive(
-    core: DaemonCore,
-    msgs: _Msgs,
-    flight: Any,
-    t0: float,
-    skip: Callable[[float], bool] = lambda t: False,
-    tick_s: float = 0.01,
-) -> list[tuple[float, Any]]:
-    """Feeds a flight at real time on a simulated local clock; timer every ``tick_s``."""
-    out: list[tuple[float, Any]] = []
-    next_tick = t0
-    for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
-        now = t0 + float(t) + 0.0003
-        while next_tick <= now:
-            out += [(next_tick, a) for a in core.on_timer(next_tick)]
-            next_tick += tick_s
-        if not skip(float(t)):
-            out += [(now, a) for a in core.on_message(msgs.esc(100.0 + float(t), rpm), now)]
-    return out
-
-
-def _states(actions: list[tuple[float, Any]]) -> list[tuple[float, str, str | None]]:
-    return [
-        (now, a.record["state"], a.record["reason"])
-        for now, a in actions
-        if isinstance(a, Event) and a.record["event"] == "state"
-    ]
-
-
 def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profile) -> None:
     flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
-    msgs = _Msgs()
+    msgs = CoreMessages()
     core = DaemonCore(profile, DaemonConfig(), now=0.0)
     acts = [(0.0, a) for a in core.on_message(msgs.heartbeat(), 0.0)]
     reqs = [a for _, a in acts if isinstance(a, SetMessageInterval)]
@@ -265,8 +168,8 @@ def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profi
     core.on_message(msgs.ack(), 0.01)
     core.on_message(msgs.ack(), 0.01)
     t0 = 1.0
-    acts += _drive(core, msgs, flight, t0, skip=lambda t: 3.0 <= t < 3.6)
-    states = _states(acts)
+    acts += drive(core, msgs, flight, t0, skip=lambda t: 3.0 <= t < 3.6)
+    states = state_changes(acts)
     degraded = [s for s in states if s[1] == "degraded" and s[2] == "gap"]
     assert degraded, states
     last_before_gap = t0 + float(flight.t_s[flight.t_s < 3.0][-1])
@@ -290,10 +193,10 @@ def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
     profile: cbefore.Profile,
 ) -> None:
     flight = simulate("nominal", "cinego", 0, duration_s=4.0)
-    core, msgs = _core_with_vehicle(profile)
-    _drive(core, msgs, flight, 1.0)
+    core, msgs = core_with_vehicle(profile)
+    drive(core, msgs, flight, 1.0)
     acts = core.on_link_closed(5.5)
-    assert _states([(5.5, a) for a in acts]) == [(5.5, "degraded", "link_lost")]
+    assert state_changes([(5.5, a) for a in acts]) == [(5.5, "degraded", "link_lost")]
     assert core.counters["link_losses"] == 1
     assert core.on_link_closed(5.6) == []  # once
     # the runner logs link events itself; traffic clears the state without another one
@@ -306,27 +209,27 @@ def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(
     profile: cbefore.Profile,
 ) -> None:
     flight = simulate("nominal", "cinego", 0, duration_s=5.0)
-    core, msgs = _core_with_vehicle(profile)
+    core, msgs = core_with_vehicle(profile)
     k = iter(range(10**9))
     # 500 Hz, then 2 of every 5 samples from 3 s: the 0.1 s window trips, the 1 s rate is fine
-    acts = _drive(core, msgs, flight, 1.0, skip=lambda t: t >= 3.0 and next(k) % 5 >= 2)
+    acts = drive(core, msgs, flight, 1.0, skip=lambda t: t >= 3.0 and next(k) % 5 >= 2)
     notes = [a.text for _, a in acts if isinstance(a, Notice) and a.text.startswith("ESC")]
     assert len(notes) == 1 and notes[0].startswith("ESC telemetry rate dropped"), notes
-    assert ("degraded", "too_slow") in [(s, r) for _, s, r in _states(acts)]
+    assert ("degraded", "too_slow") in [(s, r) for _, s, r in state_changes(acts)]
 
 
 def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:
     slow = simulate("nominal", "cinego", 3, rate_hz=200.0)
-    msgs = _Msgs()
-    intruder = _Msgs(sysid=7)
+    msgs = CoreMessages()
+    intruder = CoreMessages(sysid=7)
     core2 = DaemonCore(profile, DaemonConfig(target_system=1), now=0.0)
     assert core2.on_message(intruder.heartbeat(), 0.0) == [] and core2.vehicle is None
     core2.on_message(msgs.heartbeat(), 0.0)
     assert core2.vehicle is not None and core2.vehicle.sysid == 1
     core2.on_message(intruder.esc(1.0, [1, 2, 3, 4]), 0.1)
     assert core2.counters["ignored_system"] >= 1 and core2.counters["vectors"] == 0
-    acts = _drive(core2, msgs, slow, 1.0)
-    states = _states(acts)
+    acts = drive(core2, msgs, slow, 1.0)
+    states = state_changes(acts)
     assert ("degraded", "too_slow") in [(s, r) for _, s, r in states]
     texts = [a.text for _, a in acts if isinstance(a, StatusText)]
     assert "cbefore: ESC 200Hz < 450Hz needed" in texts
@@ -334,71 +237,6 @@ def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:
 
 
 # ---------------------------------------------------------------------- the real daemon
-class Daemon:
-    """``python -m cbefore monitor`` as a subprocess."""
-
-    def __init__(self, tmp: Path, connect: str, *args: str) -> None:
-        self.events_path = tmp / f"events_{time.monotonic_ns()}.jsonl"
-        self.err_path = tmp / f"stderr_{time.monotonic_ns()}.txt"
-        self._err = self.err_path.open("wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")  # MAVLINK20: the daemon sets it
-        cmd = [sys.executable, "-m", "cbefore", "monitor", "--connect", connect]
-        cmd += ["--events", str(self.events_path), *args]
-        self.proc = subprocess.Popen(
-            cmd, stdout=subprocess.DEVNULL, stderr=self._err, stdin=subprocess.DEVNULL, env=env
-        )
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            code = self.proc.wait(timeout)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
-            self._err.close()
-        return code
-
-    def stderr(self) -> str:
-        return self.err_path.read_text(errors="replace")
-
-    def events(self) -> list[dict[str, Any]]:
-        if not self.events_path.exists():
-            return []
-        lines = self.events_path.read_text().splitlines()
-        return [json.loads(line) for line in lines if line.endswith("}")]
-
-    def states(self) -> list[dict[str, Any]]:
-        return [e for e in self.events() if e["event"] == "state"]
-
-
-def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def _play_out(fake: FakeAutopilot, timeout: float, linger: float = 0.3) -> None:
-    """Waits for the fake autopilot's stream to end, lets the daemon answer, stops the fake."""
-    try:
-        wait_for(fake.finished_stream.is_set, timeout, "the stream to finish")
-        time.sleep(linger)
-    finally:
-        fake.stop()
-
-
-def _assert_warned_before_loc(fake: FakeAutopilot, flight: Any, marker: str = "LOC") -> None:
-    """The autopilot heard a WARNING STATUSTEXT containing ``marker`` before the flight's LOC."""
-    texts = fake.statustexts()
-    warn = [(ft, text) for ft, sev, text in texts if sev == 4 and marker in text]
-    assert warn and warn[0][0] is not None and warn[0][0] < flight.loc_time_s, (warn, texts)
-
-
 def _check_outputs(fake: FakeAutopilot) -> None:
     hbs = [r.msg for r in fake.messages("HEARTBEAT")]
     assert hbs, "no HEARTBEAT from the daemon"
@@ -423,7 +261,7 @@ def test_px4_accelerated_warns_before_loc_and_sigint(
     assert d.stop(signal.SIGINT) == 0
     reqs = {(mid, iv) for _, mid, iv in fake.requests}
     assert (291, 2000) in reqs and (30, 20000) in reqs
-    _assert_warned_before_loc(fake, loc_flight, "LOC in")
+    assert_warned_before_loc(fake, loc_flight, "LOC in")
     _check_outputs(fake)
     ev = d.events()
     assert ev[0]["event"] == "start" and ev[-1]["event"] == "summary" and ev[-1]["signal"] == 2
@@ -442,9 +280,9 @@ def test_realtime_px4_stream(
     fake = FakeAutopilot([loc_flight], target=("127.0.0.1", port), speed=1.0)
     fake.record_sends = True
     fake.start()
-    _play_out(fake, 20, linger=0.2)
+    play_out(fake, 20, linger=0.2)
     assert d.stop() == 0
-    _assert_warned_before_loc(fake, loc_flight, marker="")
+    assert_warned_before_loc(fake, loc_flight, marker="")
     summary = d.events()[-1]
     assert summary["measured_rate_hz"] == pytest.approx(500.0, rel=0.02)
     assert summary["processing_latency_us"]["p50"] < 2000
@@ -642,7 +480,7 @@ def test_tcpin_listener_accepts_relistens_and_warns(
     assert reasons and reasons[0] == "link_lost"
     # after the router came back, the daemon warned before LOC, and the warning reached the
     # autopilot through the listener's accepted socket
-    _assert_warned_before_loc(fake, loc_flight)
+    assert_warned_before_loc(fake, loc_flight)
 
 
 def test_udpout_sends_first_and_warns(
@@ -658,10 +496,10 @@ def test_udpout_sends_first_and_warns(
     _, daemon_addr = sock.recvfrom(65536)  # its HEARTBEAT: now the autopilot knows where
     sock.settimeout(None)
     fake = FakeAutopilot([loc_flight], target=daemon_addr, speed=4.0, sock=sock).start()
-    _play_out(fake, 30)
+    play_out(fake, 30)
     assert d.stop() == 0
     assert {mid for _, mid, _ in fake.requests} >= {291}
-    _assert_warned_before_loc(fake, loc_flight)
+    assert_warned_before_loc(fake, loc_flight)
 
 
 def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:
@@ -740,7 +578,7 @@ def test_ardupilot_style_rate_check_and_signing(
     fake = FakeAutopilot(
         [flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0, signing_key=key
     ).start()
-    _play_out(fake, 20)
+    play_out(fake, 20)
     assert d.stop() == 0
     assert ("ESC_TELEMETRY_1_TO_4", 5000) in {
         ("ESC_TELEMETRY_1_TO_4", iv) for _, mid, iv in fake.requests if mid == 11030
@@ -785,7 +623,7 @@ def test_require_signed_drops_unsigned_autopilot(
         signing_key=key,
         sign_outgoing=True,
     ).start()
-    _play_out(fake, 20)
+    play_out(fake, 20)
     assert d.stop() == 0
     assert fake.requests
     assert "nominal" in [e["state"] for e in d.states()]

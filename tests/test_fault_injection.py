@@ -1,7 +1,7 @@
 """Fault injection on the live path: fake autopilot -> impairing UDP proxy -> real daemon.
 
 Each case runs ``python -m cbefore monitor`` as a subprocess and streams, over UDP on
-127.0.0.1 through :class:`fault_proxy.FaultProxy`, a nominal simulated flight followed by a
+127.0.0.1 through :class:`support.fault_proxy.FaultProxy`, a nominal simulated flight followed by a
 yaw-LOC flight (manoeuvre at 8 s), separated by a 0.3 s silence so the monitor's windows restart
 between the two (chained without it, the jump between two flights is itself an alarm). The
 fault is applied during the nominal flight and during the LOC flight *before* the manoeuvre
@@ -45,25 +45,21 @@ import pytest
 import cbefore
 from cbefore.daemon import Event
 from cbefore.daemon.link import UDP_RCVBUF_BYTES
-from cbefore.sim import Flight, simulate
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from fake_autopilot import FakeAutopilot, free_udp_port
-from fault_proxy import Fault, FaultProxy, Window
-from test_daemon import LATE_MANOEUVRE, Daemon, _core_with_vehicle, wait_for
+from cbefore.sim import Flight
+from support.core_messages import core_with_vehicle
+from support.fake_autopilot import FakeAutopilot, free_udp_port
+from support.fault_proxy import Fault, FaultProxy, Window
+from support.flights import MANOEUVRE_S, SEPARATOR_S, chain_starts, loc_flight, nominal_flight
+from support.harness import Daemon, read_event_log, wait_for
 
 SPEED = 6.0
-NOMINAL_SEED = 0  # no forecast on the clean stream with the u_p/u_q profile (checked below)
-SECOND_NOMINAL_SEED = 4  # idem, for the 10 s gap chain
+SECOND_NOMINAL_SEED = 4  # no forecast on the clean stream either, for the 10 s gap chain
 INTRUDER_SEED = 5  # warns offline: if the daemon mixed it in, it would alert
-MANOEUVRE_S = float(LATE_MANOEUVRE["manoeuvre_start_s"])
-SEPARATOR_S = 0.3
 RESULTS: dict[str, dict[str, Any]] = {}
 INTRUDER = """
 import sys, time
 sys.path.insert(0, {tests!r})
-from fake_autopilot import FakeAutopilot
+from support.fake_autopilot import FakeAutopilot
 from cbefore.sim import simulate
 f = FakeAutopilot([simulate("nominal", "cinego", {seed})] * 4, target=("127.0.0.1", {port}),
                   sysid=7, speed=1.0)
@@ -75,24 +71,6 @@ time.sleep({dur})
 f.stop()
 print(f.esc_sent, len(f.requests))
 """
-
-
-# ----------------------------------------------------------------------------- flights
-def _nominal(seed: int = NOMINAL_SEED, rate_hz: float = 500.0) -> Flight:
-    return simulate("nominal", "cinego", seed, rate_hz=rate_hz)
-
-
-def _loc(rate_hz: float = 500.0) -> Flight:
-    return simulate("yaw-loc", "cinego", 0, rate_hz=rate_hz, overrides=LATE_MANOEUVRE)
-
-
-def _starts(flights: list[Flight]) -> list[float]:
-    """Flight-clock start of each flight as the fake autopilot chains them."""
-    out, base = [], 0.0
-    for f in flights:
-        out.append(base)
-        base += float(f.t_s[-1]) + 1.0 / float(f.rate_hz)
-    return out
 
 
 @dataclass
@@ -117,11 +95,15 @@ class Case:
     def flights(self) -> list[Flight]:
         r = self.rate_hz
         if self.long_chain:
-            return [_nominal(rate_hz=r), _nominal(SECOND_NOMINAL_SEED, r), _loc(r)]
-        return [_nominal(rate_hz=r), _loc(r)]
+            return [
+                nominal_flight(rate_hz=r),
+                nominal_flight(SECOND_NOMINAL_SEED, r),
+                loc_flight(r),
+            ]
+        return [nominal_flight(rate_hz=r), loc_flight(r)]
 
     def windows(self, flights: list[Flight]) -> list[Window]:
-        starts = _starts(flights)
+        starts = chain_starts(flights)
         out = [Window(s - SEPARATOR_S, s, Fault("gap")) for s in starts[1:]]
         out += [Window(starts[i] + a, starts[i] + b, f) for i, a, b, f in self.faults]
         return out
@@ -189,7 +171,7 @@ SLOW = {"gaps 0.1 s + 1 s real time"}
 def _offline_alerts(profile: cbefore.Profile, case: Case) -> tuple[list[float], float]:
     """Alert times (flight clock) of the chain streamed clean except for its gaps."""
     flights = case.flights()
-    starts = _starts(flights)
+    starts = chain_starts(flights)
     t = np.concatenate([s + f.t_s for s, f in zip(starts, flights, strict=True)])
     rpm = np.concatenate([f.rpm for f in flights])
     armed = np.concatenate([f.armed for f in flights])
@@ -218,28 +200,11 @@ def test_clean_chain_offline(
 ) -> None:
     """The chosen flights (and their gaps) raise no alert before the manoeuvre, one before LOC."""
     alerts, loc_t = _offline_alerts(profile_200 if case.style == "ardupilot" else profile, case)
-    manoeuvre = _starts(case.flights())[-1] + MANOEUVRE_S
+    manoeuvre = chain_starts(case.flights())[-1] + MANOEUVRE_S
     assert alerts and manoeuvre < alerts[0] < loc_t - 0.2, (alerts[:3], manoeuvre, loc_t)
 
 
 # ----------------------------------------------------------------------------- analysis
-def _read_log(d: Daemon) -> list[dict[str, Any]]:
-    raw = d.events_path.read_text(encoding="utf-8")
-    assert raw.endswith("\n"), "the event log ends in a partial line"
-    lines = raw.split("\n")[:-1]
-    events = [json.loads(line) for line in lines]  # every line is strict JSON
-    assert events[0]["event"] == "start" and events[-1]["event"] == "summary"
-    assert events[-1]["signal"] == signal.SIGTERM
-    states = [e for e in events if e["event"] == "state"]
-    prev = "waiting"
-    for e in states:
-        assert e["prev"] == prev, ("state chain broken", e)
-        prev = e["state"]
-    assert events[-1]["state"] == prev
-    assert events[-1]["counters"]["state_changes"] == len(states), "state lines lost"
-    return events
-
-
 def _latency(states: list[dict[str, Any]], w: Window, reason: str) -> dict[str, Any]:
     """First degraded line caused by window ``w`` and its latency."""
     assert w.first_mono is not None, f"the fault {w.fault.label()} never acted"
@@ -277,10 +242,10 @@ def _analyse(
     windows: list[Window],
     boot0: float,
 ) -> dict[str, Any]:
-    events = _read_log(d)
+    events = read_event_log(d)
     states = [e for e in events if e["event"] == "state"]
     summary = events[-1]
-    starts = _starts(flights)
+    starts = chain_starts(flights)
     loc_start = starts[-1]
     manoeuvre = loc_start + MANOEUVRE_S
     loc_label = flights[-1].loc_time_s
@@ -368,7 +333,7 @@ def _stream(
             extra["first_last_esc"] = proxy._last_esc_mono
         else:
             fake = FakeAutopilot(flights, target=proxy.address, speed=case.speed, style=case.style)
-        total = _starts(flights)[-1] + float(flights[-1].t_s[-1])
+        total = chain_starts(flights)[-1] + float(flights[-1].t_s[-1])
         if case.mode == "foreign":
             # its own process, so that it does not starve the real autopilot of the GIL
             code = INTRUDER.format(
@@ -490,7 +455,7 @@ def test_fault_on_live_path(
                 assert deg and deg[0][2] < 100.0, (dur, woke)
         if rcvbuf >= UDP_RCVBUF_BYTES:
             # the socket held everything: nothing lost, no gap but the flights' separator
-            starts = _starts(flights)
+            starts = chain_starts(flights)
             sent = sum(
                 int(np.count_nonzero(s + f.t_s < nxt - SEPARATOR_S))
                 for s, f, nxt in zip(starts, flights, [*starts[1:], math.inf], strict=True)
@@ -511,8 +476,8 @@ def test_fault_on_live_path(
 
 def _rate_drop_latency(profile: cbefore.Profile, keep: tuple[int, int]) -> float:
     """Sender seconds from a rate drop at 3 s to the daemon core's degraded/too_slow."""
-    flight = _nominal()
-    core, msgs = _core_with_vehicle(profile)
+    flight = nominal_flight()
+    core, msgs = core_with_vehicle(profile)
     next_tick, k = 0.0, 0
     for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
         now = 1.0 + float(t)

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import cbefore
-from plain_chain import (
+from support.plain_chain import (
     STATE_CODES,
     PlainCascade,
     loc_like_rpm,

@@ -1,7 +1,7 @@
 """Fault injection on the byte-stream links: TCP and serial (a pseudo-terminal).
 
 The fake autopilot serves a nominal flight and a yaw-LOC flight (manoeuvre at 8 s) on TCP;
-:class:`stream_proxy.StreamProxy` impairs the bytes and hands them to a real ``cbefore monitor``
+:class:`support.stream_proxy.StreamProxy` impairs the bytes and hands them to a real ``cbefore monitor``
 subprocess over TCP (``tcp:127.0.0.1:PORT``) or a pty behind a stable device path (the daemon's
 serial code: pyserial, EIO on unplug, reopen). Every case cuts the stream into random chunks
 (frames split across reads). Each checks, like tests/test_fault_injection.py: the daemon keeps
@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import signal
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,13 +24,11 @@ from typing import Any
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from fake_autopilot import FakeAutopilot, free_tcp_port
-from fault_proxy import Fault, Window
-from stream_proxy import StreamProxy
-from test_daemon import Daemon, wait_for
-from test_fault_injection import MANOEUVRE_S, SEPARATOR_S, _loc, _nominal, _read_log, _starts
+from support.fake_autopilot import FakeAutopilot, free_tcp_port
+from support.fault_proxy import Fault, Window
+from support.flights import MANOEUVRE_S, SEPARATOR_S, chain_starts, loc_flight, nominal_flight
+from support.harness import Daemon, read_event_log, wait_for
+from support.stream_proxy import StreamProxy
 
 SPEED = 6.0
 ALWAYS = (0.0, 1e9)
@@ -83,8 +80,8 @@ CASES = [
 def _run_case(
     daemons: Callable[..., Daemon], profile_file: Path, case: LinkCase, tmp: Path
 ) -> tuple[Daemon, FakeAutopilot, StreamProxy, list[float]]:
-    flights = [_nominal(), _loc()]
-    starts = _starts(flights)
+    flights = [nominal_flight(), loc_flight()]
+    starts = chain_starts(flights)
     port = free_tcp_port()
     fake = FakeAutopilot(flights, tcp_port=port, speed=SPEED).start()
     proxy = StreamProxy(
@@ -112,7 +109,7 @@ def test_byte_stream_link_faults(
     daemons: Callable[..., Daemon], profile_file: Path, case: LinkCase, tmp_path: Path
 ) -> None:
     d, fake, proxy, starts = _run_case(daemons, profile_file, case, tmp_path)
-    events = _read_log(d)  # no line lost, state chain intact
+    events = read_event_log(d)  # no line lost, state chain intact
     states = [e for e in events if e["event"] == "state"]
     summary = events[-1]
     boot0 = fake.stream_start_boot_s
@@ -122,7 +119,7 @@ def test_byte_stream_link_faults(
 
     loc_start = starts[-1]
     manoeuvre = loc_start + MANOEUVRE_S
-    loc_label = _loc().loc_time_s
+    loc_label = loc_flight().loc_time_s
     assert loc_label is not None
     loc_t = loc_start + float(loc_label)
     alerts = [e for e in states if e["state"] in ("forecast", "loc")]
@@ -184,5 +181,5 @@ def test_serial_device_absent_at_start_is_waited_for(
     wait_for(lambda: d.stderr().count("cannot connect") >= 2, 20, "two connect attempts")
     assert d.proc.poll() is None, d.stderr()
     assert d.stop(signal.SIGTERM) == 0
-    events = _read_log(d)
+    events = read_event_log(d)
     assert events[-1]["connects"] == 0

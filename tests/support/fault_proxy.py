@@ -1,7 +1,7 @@
 """An impairing UDP proxy between the fake autopilot and the daemon, for fault injection.
 
 Every datagram from the autopilot (one MAVLink 2 frame in the PX4 style of
-``tests/fake_autopilot.py``) is placed on the *flight clock* of its source (ESC_STATUS by its own
+``support/fake_autopilot.py``) is placed on the *flight clock* of its source (ESC_STATUS by its own
 ``time_usec``, anything else by the time it arrives) and the faults whose window holds that
 flight time are applied to it, in the order given:
 
@@ -14,7 +14,7 @@ flight time are applied to it, in the order given:
 * ``Fault("rate", keep=(2, 5))``  forward 2 of every 5 rotor-speed datagrams (500 Hz -> 200 Hz)
 
 ArduPilot-style datagrams (ATTITUDE + ESC_TELEMETRY_1_TO_4, the ATTITUDE's ``time_boot_ms`` as
-the clock) count as rotor-speed datagrams too (:func:`esc_stamp_us`).
+the clock) count as rotor-speed datagrams too (:func:`support.frames.esc_stamp_us`).
 
 :attr:`FaultProxy.stalls` lists the silences longer than 40 ms of local time between ESC frames
 outside any fault window: hiccups of the sending side (a loaded machine), not faults.
@@ -29,15 +29,12 @@ import collections
 import random
 import select
 import socket
-import struct
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
-MSG_ESC_STATUS = 291
-MSG_ATTITUDE = 30
-MSG_ESC_TELEMETRY_1_TO_4 = 11030
+from .frames import esc_stamp_us
 
 
 @dataclass(frozen=True)
@@ -73,40 +70,6 @@ class Window:
     last_esc_before_us: int | None = None
     last_esc_inside_us: int | None = None
     frames: int = 0
-
-
-def frame_size(data: bytes | bytearray, off: int = 0) -> int | None:
-    """Length of the MAVLink frame starting at ``data[off]`` (v2 with its signature, or v1),
-    from its header alone; None when ``data[off]`` is no start byte or the header is cut."""
-    if len(data) < off + 3:
-        return None
-    if data[off] == 0xFD:
-        return 12 + data[off + 1] + (13 if data[off + 2] & 0x01 else 0)
-    if data[off] == 0xFE:
-        return 8 + data[off + 1]
-    return None
-
-
-def _msgid(data: bytes, off: int) -> int | None:
-    if len(data) < off + 12 or data[off] != 0xFD:
-        return None
-    return data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16
-
-
-def esc_stamp_us(data: bytes) -> int | None:
-    """Sender stamp (us) of a rotor-speed datagram, None for anything else: ``time_usec`` of a
-    MAVLink 2 ESC_STATUS frame (PX4 style), or ``time_boot_ms`` of the ATTITUDE frame that the
-    ArduPilot-style fake sends in front of each ESC_TELEMETRY_1_TO_4 (its clock source)."""
-    msgid = _msgid(data, 0)
-    if msgid == MSG_ESC_STATUS and len(data) >= 18:
-        return int(struct.unpack_from("<Q", data, 10)[0])
-    if msgid == MSG_ATTITUDE:
-        nxt = frame_size(data)
-        if nxt is not None and _msgid(data, nxt) == MSG_ESC_TELEMETRY_1_TO_4:
-            # MAVLink 2 trims trailing zero bytes of a payload: pad time_boot_ms back
-            ms = (data[10 : 10 + min(4, data[1])] + bytes(4))[:4]
-            return int(struct.unpack("<I", ms)[0]) * 1000
-    return None
 
 
 @dataclass

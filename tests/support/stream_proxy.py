@@ -41,7 +41,8 @@ import tty
 from pathlib import Path
 from typing import Any
 
-from fault_proxy import Fault, Window, esc_stamp_us, frame_size
+from .fault_proxy import Fault, Window
+from .frames import esc_stamp_us, split_frames
 
 
 class StreamProxy:
@@ -260,7 +261,7 @@ class StreamProxy:
         self._up_buf += data
         out = bytearray()  # frames to deliver, impaired per run of frames under the same faults
         out_faults: list[Fault] = []
-        for frame in self._frames():
+        for frame in split_frames(self._up_buf):  # the fake autopilot's stream is clean
             stamp = esc_stamp_us(frame)
             if stamp is not None and self.source.stream_start_mono is not None:
                 self._t = stamp / 1e6 - float(self.source.stream_start_boot_s)
@@ -289,24 +290,6 @@ class StreamProxy:
                 out, out_faults = bytearray(), faults
             out += frame
         self._deliver(out, out_faults)
-
-    def _frames(self) -> list[bytes]:
-        """Complete MAVLink frames at the head of the upstream buffer (the fake autopilot's
-        stream is clean, so frame boundaries are exact); a partial frame waits for more."""
-        buf = self._up_buf
-        frames: list[bytes] = []
-        i = 0
-        while i < len(buf):
-            if buf[i] not in (0xFD, 0xFE):
-                i += 1  # not expected on a clean stream; skip to the next start byte
-                continue
-            size = frame_size(buf, i)
-            if size is None or len(buf) < i + size:
-                break
-            frames.append(bytes(buf[i : i + size]))
-            i += size
-        del buf[:i]
-        return frames
 
     def _deliver(self, data: bytes | bytearray, faults: list[Fault]) -> None:
         if data:

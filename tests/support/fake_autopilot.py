@@ -15,7 +15,7 @@ that acknowledges but never sends ESC telemetry. ``speed`` accelerates the strea
 daemon runs on the sender's clock). Everything the daemon sends back is recorded in
 :attr:`FakeAutopilot.received` with the local monotonic time and the flight time at receipt.
 
-Run alone: ``python tests/fake_autopilot.py --port 14550 --speed 1 --seed 0``.
+Run alone: ``python tests/support/fake_autopilot.py --port 14550 --speed 1 --seed 0``.
 """
 
 from __future__ import annotations
@@ -32,10 +32,6 @@ from typing import Any
 
 from cbefore.sim import Flight, simulate
 from cbefore.sources.mavlink import load_dialect
-
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-ESC_STATUS = 291
-ESC_TELEMETRY_1_TO_4 = 11030
 
 
 @dataclass
@@ -219,23 +215,32 @@ class FakeAutopilot:
                     self._on_command(m, now)
 
     def _on_command(self, m: Any, now: float) -> None:
-        if int(m.command) != MAV_CMD_SET_MESSAGE_INTERVAL or int(m.target_system) != self.sysid:
+        d = self.mod
+        set_interval = d.MAV_CMD_SET_MESSAGE_INTERVAL
+        if int(m.command) != set_interval or int(m.target_system) != self.sysid:
             return
         mid, interval = int(m.param1), int(m.param2)
         self.requests.append((now, mid, interval))
         if not self.answer_requests:
             return
-        ack = self.mav.command_ack_encode(MAV_CMD_SET_MESSAGE_INTERVAL, 0, 0, 0, 255, 191)
+        ack = self.mav.command_ack_encode(
+            set_interval, d.MAV_RESULT_ACCEPTED, 0, 0, 255, d.MAV_COMP_ID_ONBOARD_COMPUTER
+        )
         self._send(ack.pack(self.mav))
-        want = ESC_STATUS if self.style == "px4" else ESC_TELEMETRY_1_TO_4
+        px4 = self.style == "px4"
+        want = d.MAVLINK_MSG_ID_ESC_STATUS if px4 else d.MAVLINK_MSG_ID_ESC_TELEMETRY_1_TO_4
         if mid == want and self.send_esc and self.stream_start_mono is None:
             self.stream_start_mono = now
             self.stream_start_boot_s = self.boot_s(now)
 
     def _heartbeat(self, armed: bool) -> None:
-        autopilot = 12 if self.style == "px4" else 3
-        base = 128 | 1 if armed else 1
-        hb = self.mav.heartbeat_encode(2, autopilot, base, 0, 4)
+        d = self.mod
+        px4 = self.style == "px4"
+        autopilot = d.MAV_AUTOPILOT_PX4 if px4 else d.MAV_AUTOPILOT_ARDUPILOTMEGA
+        base = d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if armed:
+            base |= d.MAV_MODE_FLAG_SAFETY_ARMED
+        hb = self.mav.heartbeat_encode(d.MAV_TYPE_QUADROTOR, autopilot, base, 0, d.MAV_STATE_ACTIVE)
         self._send(hb.pack(self.mav))
 
     # ------------------------------------------------------------------- loop
