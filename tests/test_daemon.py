@@ -38,9 +38,11 @@ from cbefore.daemon import (
     StreamRequester,
     Vehicle,
     classify_heartbeat,
+    heartbeat_status,
     parse_connect,
     state_message,
 )
+from cbefore.daemon.states import WIRE_CODES
 from cbefore.errors import ConfigError
 from cbefore.sim import simulate
 from support.core_messages import CoreMessages, core_with_vehicle, drive, state_changes
@@ -134,6 +136,57 @@ def test_stream_requester_backoff_and_acks() -> None:
     assert rq.poll(22.5, False) == [] and len(rq.poll(23.1, False)) == 2  # stopped: 2 s
     rq.restart()
     assert len(rq.poll(23.2, False)) == 2
+    rq.link_down()  # requests into a link that went away are forgotten, not timed out
+    assert rq.expired(30.0) == [] and rq.on_ack(0) is None
+
+
+def test_wire_codes_are_a_fixed_table() -> None:
+    """HEARTBEAT custom_mode / cbf_state numbers: the table of docs/deployment.md, one entry
+    for every state of the core (a new core state must get a new number, not shift these)."""
+    assert dict(WIRE_CODES) == {
+        "inactive": 0,
+        "warming_up": 1,
+        "nominal": 2,
+        "forecast": 3,
+        "loc": 4,
+        "degraded": 5,
+        "waiting": 6,
+    }
+    assert set(WIRE_CODES) == {*cbefore.STATE_NAMES, "waiting"}
+    assert {state: heartbeat_status(state) for state in WIRE_CODES} == {
+        "inactive": 3,  # MAV_STATE_STANDBY
+        "warming_up": 3,
+        "nominal": 4,  # MAV_STATE_ACTIVE
+        "forecast": 4,
+        "loc": 4,
+        "degraded": 5,  # MAV_STATE_CRITICAL
+        "waiting": 1,  # MAV_STATE_BOOT
+    }
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "deployment.md").read_text()
+    for state, code in WIRE_CODES.items():
+        row = next(line for line in doc.splitlines() if line.startswith(f"| {state}"))
+        assert f"| {code} |" in row and f"({heartbeat_status(state)})" in row, row
+
+
+def test_core_refuses_a_state_without_wire_code(
+    profile: cbefore.Profile, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import cbefore.daemon.states as states_module
+
+    states = (*states_module.DAEMON_STATES, "oscillating")  # a state the core might gain
+    monkeypatch.setattr(states_module, "DAEMON_STATES", states)
+    with pytest.raises(cbefore.CbeforeError, match="oscillating"):
+        DaemonCore(profile, DaemonConfig(), now=0.0)
+
+
+def test_core_heartbeat_carries_the_wire_code(profile: cbefore.Profile) -> None:
+    flight = simulate("nominal", "cinego", 0, duration_s=5.0)
+    core, msgs = core_with_vehicle(profile)
+    acts = drive(core, msgs, flight, 1.0)
+    seen = {(a.system_status, a.custom_mode) for _, a in acts if isinstance(a, Heartbeat)}
+    assert {(3, 0), (3, 1), (4, 2)} <= seen, seen  # inactive, warming up, nominal
+    nv = {a.value for _, a in acts if isinstance(a, NamedValue) and a.name == "cbf_state"}
+    assert {0.0, 1.0, 2.0} <= nv
 
 
 def test_sender_timer() -> None:
@@ -189,6 +242,50 @@ def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profi
     assert nvs == {"cbf_dtloc", "cbf_p", "cbf_state"}
 
 
+def _state_records(actions: list[tuple[float, Any]]) -> list[dict[str, Any]]:
+    return [a.record for _, a in actions if isinstance(a, Event) and a.record["event"] == "state"]
+
+
+def test_core_event_time_is_the_autopilots_clock(profile: cbefore.Profile) -> None:
+    """A state line's ``t`` is the autopilot's own clock (ESC_STATUS ``time_usec``), which
+    here starts at 100 s while the local clock starts at 1 s: the monitor's clock is anchored
+    to local arrival, and ``t`` must not be."""
+    flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
+    core, msgs = core_with_vehicle(profile)
+    recs = _state_records(drive(core, msgs, flight, 1.0, skip=lambda t: 3.0 <= t < 3.6))
+    stepped = [r for r in recs if r["sample"] is not None]
+    assert any(r["state"] == "forecast" for r in stepped), recs
+    stamps = 100.0 + flight.t_s
+    for r in stepped:  # on-grid 500 Hz input: each step is at one of the stamps sent
+        assert float(np.min(np.abs(stamps - r["t"]))) < 1e-6, r
+        assert -1e-9 <= r["esc_time_us"] / 1e6 - r["t"] < 0.01, r
+    first = stepped[0]  # before the gap, grid sample k is the flight's sample k
+    assert first["t"] == pytest.approx(float(stamps[first["sample"]]), abs=1e-9)
+    # the gap timer's line reports the last step before the silence, at its stamp
+    gap = next(r for r in recs if r["reason"] == "gap")
+    last = 100.0 + float(flight.t_s[flight.t_s < 3.0][-1])
+    assert gap["t"] == pytest.approx(last, abs=1e-6) and gap["mono"] - 1.0 - 3.0 > 0.04, gap
+
+
+def test_core_event_time_ardupilot_attitude_clock(profile_200: cbefore.Profile) -> None:
+    """ArduPilot: ESC_TELEMETRY has no stamp; ``t`` is the ``time_boot_ms`` of the ATTITUDE
+    sent with it (whole ms, here from 50 s)."""
+    flight = simulate("yaw-loc", "cinego", 0, rate_hz=200.0)
+    core, msgs = core_with_vehicle(profile_200, autopilot=3)
+    recs = []
+    for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
+        now = 1.0 + float(t)
+        core.on_timer(now)
+        for m in (msgs.attitude(50.0 + float(t)), msgs.esc_telemetry(rpm)):
+            acts = core.on_message(m, now + 0.0002)
+            recs += _state_records([(now, a) for a in acts])
+    stepped = [r for r in recs if r["sample"] is not None]
+    assert any(r["state"] == "forecast" for r in stepped), recs
+    stamps = np.floor((50.0 + flight.t_s) * 1000) / 1000  # the whole-ms ATTITUDE stamps
+    for r in stepped:  # a stamp plus at most the 0.5 ms ATTITUDE/ESC pairing
+        assert -1e-9 <= r["t"] - float(stamps[r["sample"]]) <= 0.0005 + 1e-9, r
+
+
 def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
     profile: cbefore.Profile,
 ) -> None:
@@ -203,6 +300,48 @@ def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
     acts = core.on_message(msgs.heartbeat(), 6.0)
     assert not [a for a in acts if isinstance(a, Event) and a.record["event"] == "link"]
     assert core.link_lost is False
+
+
+def _requests_and_ack_notices(acts: list[Any]) -> tuple[list[Any], list[str]]:
+    reqs = [a for a in acts if isinstance(a, SetMessageInterval)]
+    notes = [a.text for a in acts if isinstance(a, Notice) and "COMMAND_ACK" in a.text]
+    return reqs, notes
+
+
+def test_core_requests_nothing_into_a_closed_link(profile: cbefore.Profile) -> None:
+    """A closed link (TCP reset) gets no SET_MESSAGE_INTERVAL and its requests do not time out
+    into "no COMMAND_ACK" notices; the first traffic after the reconnect requests again."""
+    flight = simulate("nominal", "cinego", 0, duration_s=3.0)
+    core, msgs = core_with_vehicle(profile)
+    core.on_message(msgs.ack(), 0.01)  # both first requests acknowledged
+    core.on_message(msgs.ack(), 0.01)
+    drive(core, msgs, flight, 1.0)  # the stream flows until local 4.0
+    acts = core.on_link_closed(4.1)
+    for k in range(1600):  # 16 s of timer while the runner reconnects
+        acts += core.on_timer(4.1 + k * 0.01)
+    assert _requests_and_ack_notices(acts) == ([], [])
+    acts = core.on_link_opened(20.2) + core.on_message(msgs.heartbeat(), 20.3)
+    acts += core.on_timer(20.31)
+    reqs, _ = _requests_and_ack_notices(acts)
+    assert {r.message_id for r in reqs} == {291, 30}
+
+
+def test_core_silent_link_requests_time_out_only_while_heard(profile: cbefore.Profile) -> None:
+    """An autopilot that goes silent (UDP: no close to see) is re-requested while its link is
+    still up; once the link is lost (3 s) those requests are forgotten, not reported."""
+    flight = simulate("nominal", "cinego", 0, duration_s=3.0)
+    core, msgs = core_with_vehicle(profile)
+    core.on_message(msgs.ack(), 0.01)
+    core.on_message(msgs.ack(), 0.01)
+    drive(core, msgs, flight, 1.0)
+    acts: list[Any] = []
+    for k in range(1600):
+        acts += core.on_timer(4.01 + k * 0.01)
+    reqs, notes = _requests_and_ack_notices(acts)
+    assert core.link_lost and notes == [], notes
+    assert reqs and all(a.message_id in (291, 30) for a in reqs)
+    # only the requests of the 3 s before the loss (at 2 s after the stream stopped)
+    assert len(reqs) == 2
 
 
 def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(
@@ -268,6 +407,11 @@ def test_px4_accelerated_warns_before_loc_and_sigint(
     fc = next(e for e in d.states() if e["state"] == "forecast")
     assert len(fc["window_probability"]) == 3 and len(fc["posterior"]) == 2
     assert fc["dt_loc"] > 0 and fc["alert"].startswith("cbefore: LOC in")
+    # t is the fake autopilot's own clock: its stamps are boot time (20 s + local time since
+    # it started, accelerated), and the forecast's step is one of the flight's samples
+    stamps = fake.stream_start_boot_s + loc_flight.t_s
+    assert float(np.min(np.abs(stamps - fc["t"]))) < 2e-6, (fc["t"], stamps[:3])
+    assert -1e-9 <= fc["esc_time_us"] / 1e6 - fc["t"] < 0.01, fc
     assert ev[-1]["stream"]["accepted"] == len(loc_flight.t_s)
     assert "autopilot found: system 1 component 1, px4" in d.stderr()
 
@@ -389,6 +533,7 @@ def test_udp_link_loss_and_autopilot_restart(
     assert d.stop() == 0
     err = d.stderr()
     assert "link lost" in err and "restored" in err
+    assert "no COMMAND_ACK" not in err  # requests of the lost link were dropped, not timed out
     assert second.requests, "the daemon did not request the stream again"
     reasons = [e["reason"] for e in d.states() if e["state"] == "degraded"]
     assert "link_lost" in reasons
@@ -522,6 +667,7 @@ def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file
     assert d.stop() == 0
     err = d.stderr()
     assert err.count("connected: tcp:127.0.0.1") >= 2 and "cannot connect" in err
+    assert "no COMMAND_ACK" not in err  # nothing was requested into the closed link
     assert second.requests
     assert d.events()[-1]["connects"] >= 2
 
@@ -602,6 +748,7 @@ def test_require_signed_drops_unsigned_autopilot(
     port = free_udp_port()
     d = daemons(f"udpin:127.0.0.1:{port}", *args, "--signing-key-file", str(key_file),
                 "--require-signed")  # fmt: skip
+    d.wait_ready()
     fake = FakeAutopilot([flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0)
     fake.start()
     try:
@@ -682,6 +829,20 @@ def test_signing_key_sources(tmp_path: Path) -> None:
         load_signing_key("zz" * 32, None)
     with pytest.raises(ConfigError, match="No such file"):
         load_signing_key(None, str(tmp_path / "missing"))
+
+
+def test_monitor_layout_must_match_the_profile(
+    profile_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--layout with --profile: the profile's own layout is accepted, another is refused."""
+    from cbefore.cli import main
+
+    args = ["monitor", "--profile", str(profile_file), "--connect", "udpin:127.0.0.1:1"]
+    assert main([*args, "--layout", "px4-quadx"]) == 3
+    assert "--layout px4-quadx differs from the profile's layout " + LAYOUT in (
+        capsys.readouterr().err
+    )
+    assert main([*args, "--layout", LAYOUT, "--max-runtime", "0.2"]) == 0
 
 
 @pytest.mark.parametrize(

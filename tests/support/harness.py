@@ -53,6 +53,11 @@ class Daemon:
     def stderr(self) -> str:
         return self.err_path.read_text(errors="replace")
 
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        """Waits until the daemon has opened its link (its signal handlers are in place by
+        then): a test that only lets time pass must not spend it on the daemon's start-up."""
+        wait_for(lambda: "connected: " in self.stderr(), timeout, "the daemon to connect")
+
     def events(self) -> list[dict[str, Any]]:
         """The event log's complete lines so far."""
         if not self.events_path.exists():

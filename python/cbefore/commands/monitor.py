@@ -8,7 +8,8 @@ publishes the result as MAVLink component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) wit
 autopilot's system id:
 
   HEARTBEAT 1 Hz      system_status BOOT (waiting), STANDBY (inactive, warming up),
-                      ACTIVE (nominal, forecast, LOC), CRITICAL (degraded); custom_mode = state
+                      ACTIVE (nominal, forecast, LOC), CRITICAL (degraded); custom_mode = the
+                      state's fixed wire code
   STATUSTEXT          on state changes: LOC CRITICAL, forecast WARNING ("cbefore: LOC in
                       0.42s"), too slow / no telemetry WARNING, gap / link lost NOTICE, others
                       INFO; rate-limited and de-duplicated

@@ -21,13 +21,13 @@ from typing import Any
 import cbefore
 from cbefore import mavlink_ids as mav
 from cbefore.daemon.actions import Action, Event, Heartbeat, NamedValue, Notice, StatusText
-from cbefore.daemon.clock import SenderTimer
+from cbefore.daemon.clock import AutopilotClock, SenderTimer
 from cbefore.daemon.config import DaemonConfig
 from cbefore.daemon.events import finite, state_record
 from cbefore.daemon.limiter import StatusTextLimiter
 from cbefore.daemon.requester import StreamRequester
-from cbefore.daemon.states import heartbeat_status, state_code
-from cbefore.daemon.texts import no_esc_notice, rate_notice, state_message
+from cbefore.daemon.states import check_wire_codes, heartbeat_status, named_values, state_code
+from cbefore.daemon.texts import no_esc_notice, rate_notice, refused_notice, state_message
 from cbefore.daemon.vehicle import Vehicle, VehicleFinder
 from cbefore.sources.mavlink import EscAssembler
 
@@ -54,12 +54,14 @@ class DaemonCore:
     """The daemon's logic: messages and timer calls in, :data:`Action` lists out."""
 
     def __init__(self, profile: cbefore.Profile, config: DaemonConfig, now: float) -> None:
+        check_wire_codes()
         self.profile = profile
         self.config = config
         self.stream = cbefore.StreamMonitor(profile, max_gap_s=config.max_gap_s)
         self.n_motors = profile.layout.motor_count
         self.assembler = EscAssembler(self.n_motors)
         self.timer = SenderTimer()
+        self.autopilot_clock = AutopilotClock()
         self.limiter = StatusTextLimiter(
             config.statustext_burst, config.statustext_refill_s, config.statustext_dedupe_s
         )
@@ -133,9 +135,16 @@ class DaemonCore:
         if mtype != "ATTITUDE":
             self.counters["esc_messages"] += 1
             self.last_esc = now
-        vec = self.assembler.feed(msg, now)
-        if vec is not None:
-            self._push(vec[0], vec[1], now, out)
+        asm = self.assembler
+        counted = (asm.receive_time_rows, asm.extrapolated_rows)
+        vec = asm.feed(msg, now)
+        if vec is None:
+            return
+        if asm.receive_time_rows != counted[0] or not self.last_esc_stamp_us:
+            self.autopilot_clock.sample(vec[0], None)  # timed by its arrival: no stamp
+        elif asm.extrapolated_rows == counted[1]:  # (extrapolated: the last shift holds)
+            self.autopilot_clock.sample(vec[0], self.last_esc_stamp_us * 1e-6)
+        self._push(vec[0], vec[1], now, out)
 
     def _on_ack(self, result: int, now: float, out: list[Action]) -> None:
         assert self.requester is not None
@@ -144,12 +153,7 @@ class DaemonCore:
         name = mav.message_name(mid) if mid is not None else None
         out.append(Event({"event": "ack", "mono": now, "message": name, "result": result}))
         if result != mav.MAV_RESULT_ACCEPTED:
-            out.append(
-                Notice(
-                    f"autopilot answered SET_MESSAGE_INTERVAL({name}) with "
-                    f"{mav.enum_name('MAV_RESULT', result) or result}; the stream may not come"
-                )
-            )
+            out.append(Notice(refused_notice(name, result)))
 
     def on_link_closed(self, now: float) -> list[Action]:
         """The connection itself went away at local ``now`` (TCP reset, serial device gone):
@@ -157,15 +161,22 @@ class DaemonCore:
         and reconnects; the first message from the vehicle afterwards clears it."""
         out: list[Action] = []
         if not self.link_lost:
-            self.link_lost = True
+            self._link_down()
             self._link_closed = True
-            self.counters["link_losses"] += 1
         self._update_state(now, out)
         return out
 
+    def _link_down(self) -> None:
+        """The link is lost (closed, or silent for ``link_timeout_s``): no requests into it
+        until traffic is back (:meth:`on_message` restarts them)."""
+        self.link_lost = True
+        self.counters["link_losses"] += 1
+        if self.requester is not None:
+            self.requester.link_down()
+
     def on_link_opened(self, now: float) -> list[Action]:
-        """The runner (re)opened the connection at local ``now``: streams are requested again
-        (the autopilot may have rebooted meanwhile)."""
+        """The runner (re)opened the connection at local ``now``. Streams are requested again
+        once the vehicle is heard on it (the autopilot may have rebooted meanwhile)."""
         if self.requester is not None:
             self.requester.restart()
         return []
@@ -183,8 +194,7 @@ class DaemonCore:
                 and self.last_rx is not None
                 and now - self.last_rx > cfg.link_timeout_s
             ):
-                self.link_lost = True
-                self.counters["link_losses"] += 1
+                self._link_down()
                 out.append(
                     Notice(
                         f"no traffic from autopilot {self.vehicle.sysid} for "
@@ -192,7 +202,7 @@ class DaemonCore:
                     )
                 )
                 out.append(Event({"event": "link", "mono": now, "up": False}))
-            if self.requester is not None:
+            if self.requester is not None and not self.link_lost:
                 fresh = self.last_esc is not None and now - self.last_esc < cfg.esc_fresh_s
                 out.extend(self.requester.poll(now, fresh))
                 for mid in self.requester.expired(now):
@@ -216,21 +226,8 @@ class DaemonCore:
 
     # ------------------------------------------------------------------------ helpers
     def named_values(self) -> list[NamedValue]:
-        """cbf_dtloc (time to LOC, s; -1 when none), cbf_p (largest window probability),
-        cbf_state (daemon state code)."""
-        r = self.last_result
-        dt = -1.0
-        p = 0.0
-        if r is not None and self.state in ("forecast", "loc", "nominal"):
-            d = r.dt_loc_s
-            dt = float(d) if d is not None and math.isfinite(d) else -1.0
-            probs = [x for x in r.window_probability if math.isfinite(x)]
-            p = max(probs) if probs else 0.0
-        return [
-            NamedValue("cbf_dtloc", dt),
-            NamedValue("cbf_p", p),
-            NamedValue("cbf_state", float(state_code(self.state))),
-        ]
+        """The NAMED_VALUE_FLOATs of the current state (:func:`states.named_values`)."""
+        return named_values(self.state, self.last_result)
 
     def _maybe_vehicle(self, msg: Any, now: float, out: list[Action]) -> None:
         src = int(msg.get_srcSystem())
@@ -339,7 +336,7 @@ class DaemonCore:
         st = self.limiter.submit(now, key, StatusText(sev, text))
         if st is not None:
             out.append(st)
-        t = r.t if r is not None else self.timer.now(now)
+        t = self.autopilot_clock.autopilot_time(r.t if r is not None else self.timer.now(now))
         rec = state_record(
             state=state,
             prev=prev,

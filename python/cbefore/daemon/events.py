@@ -2,9 +2,16 @@
 
 Lines have an ``event`` key: ``start``, ``vehicle`` (autopilot identified), ``ack``
 (COMMAND_ACK of a stream request), ``link`` (lost/restored), ``state`` (a state change, with
-``t`` on the sender's clock, ``dt_loc``, per-window probabilities, per-signal posteriors, EWS,
-health) and ``summary`` (counters and latency at exit). Non-finite numbers are written as
-``null``, so every line is strict JSON.
+``dt_loc``, per-window probabilities, per-signal posteriors, EWS, health) and ``summary``
+(counters and latency at exit). Non-finite numbers are written as ``null``, so every line is
+strict JSON.
+
+Clocks of a ``state`` line: ``t`` is the autopilot's own clock (seconds as it stamps its
+telemetry: ESC_STATUS ``time_usec``, or for ArduPilot the ``time_boot_ms`` of the ATTITUDE sent
+with the ESC_TELEMETRY; :class:`cbefore.daemon.clock.AutopilotClock`), null when the telemetry
+carried no stamp; ``mono``, ``recv_mono`` and ``sent_mono`` are the companion computer's
+CLOCK_MONOTONIC; ``esc_time_us`` is the raw stamp of the last ESC packet. docs/deployment.md
+has every field.
 """
 
 from __future__ import annotations

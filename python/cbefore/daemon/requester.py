@@ -6,7 +6,9 @@ is not fresh and the re-request time has come (first immediately, then after ``r
 doubling up to ``max_rerequest_s``); while the stream flows nothing is sent and the backoff
 resets. COMMAND_ACKs of SET_MESSAGE_INTERVAL are matched in order (the ACK does not name the
 message); :meth:`StreamRequester.expired` reports requests without an ACK after
-``ack_timeout_s``. Times are local seconds, passed in.
+``ack_timeout_s``. While the link is down (:meth:`StreamRequester.link_down`) the caller does
+not poll: requests sent into a closed or silent link would only time out. Times are local
+seconds, passed in.
 """
 
 from __future__ import annotations
@@ -56,6 +58,11 @@ class StreamRequester:
         """Request again at the next poll (link restored, autopilot rebooted)."""
         self._next = None
         self._interval = self.rerequest_s
+
+    def link_down(self) -> None:
+        """The link went away: requests in flight are forgotten, not timed out (their ACKs
+        cannot come back); nothing is requested until :meth:`restart` (traffic again)."""
+        self._pending.clear()
 
     def poll(self, now: float, esc_fresh: bool) -> list[SetMessageInterval]:
         """Requests due at ``now``."""

@@ -1,25 +1,68 @@
 """The daemon's states and how they appear on the wire.
 
 The daemon's state is the monitor's (``cbefore.STATE_NAMES``) plus ``waiting`` (no autopilot
-HEARTBEAT, or no ESC telemetry yet). It is published as the HEARTBEAT's ``system_status``
-(:func:`heartbeat_status`) and, as a number, as the HEARTBEAT's ``custom_mode`` and the
-``cbf_state`` NAMED_VALUE_FLOAT (:func:`state_code`). docs/deployment.md has the table.
+HEARTBEAT, or no ESC telemetry yet). It is published as
+
+* the HEARTBEAT's ``system_status`` (:func:`heartbeat_status`);
+* a number, :data:`WIRE_CODES`, sent as the HEARTBEAT's ``custom_mode`` and as the
+  ``cbf_state`` NAMED_VALUE_FLOAT (:func:`named_values`).
+
+The numbers are a wire protocol that GCS scripts and autopilot scripts read, so they are fixed
+in the table below and documented (docs/deployment.md); they are *not* the core's state codes
+(``StepResult.state_code``), which may be renumbered when the core gains a state. A core state
+without an entry here stops the daemon at start (:func:`check_wire_codes`) and fails the test of
+the table, instead of silently shifting the others.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+from types import MappingProxyType
+
 import cbefore
 from cbefore import mavlink_ids as mav
+from cbefore.daemon.actions import NamedValue
+from cbefore.errors import CbeforeError
 
-__all__ = ["DAEMON_STATES", "heartbeat_status", "state_code"]
+__all__ = [
+    "DAEMON_STATES",
+    "WIRE_CODES",
+    "check_wire_codes",
+    "heartbeat_status",
+    "named_values",
+    "state_code",
+]
 
-#: Daemon states: the monitor's states (``cbefore.STATE_NAMES``, same codes) plus ``waiting``.
+#: Daemon state -> its number on the wire (HEARTBEAT ``custom_mode``, ``cbf_state``). Never
+#: renumber an entry; a new state takes the next free number.
+WIRE_CODES: Mapping[str, int] = MappingProxyType(
+    {
+        "inactive": 0,
+        "warming_up": 1,
+        "nominal": 2,
+        "forecast": 3,
+        "loc": 4,
+        "degraded": 5,
+        "waiting": 6,
+    }
+)
+
+#: Daemon states: the monitor's states (``cbefore.STATE_NAMES``) plus ``waiting``.
 DAEMON_STATES: tuple[str, ...] = (*cbefore.STATE_NAMES, "waiting")
 
 
+def check_wire_codes() -> None:
+    """Raises :class:`cbefore.errors.CbeforeError` when a daemon state has no wire code (a state
+    the core gained): the daemon must not start with states it cannot publish."""
+    missing = [s for s in DAEMON_STATES if s not in WIRE_CODES]
+    if missing:
+        raise CbeforeError(f"daemon states without a wire code in WIRE_CODES: {missing}")
+
+
 def state_code(state: str) -> int:
-    """The number of ``state`` sent as HEARTBEAT ``custom_mode`` and ``cbf_state``."""
-    return DAEMON_STATES.index(state)
+    """The wire number of daemon ``state`` (:data:`WIRE_CODES`)."""
+    return WIRE_CODES[state]
 
 
 def heartbeat_status(state: str) -> int:
@@ -35,3 +78,21 @@ def heartbeat_status(state: str) -> int:
         "loc": mav.MAV_STATE_ACTIVE,
         "degraded": mav.MAV_STATE_CRITICAL,
     }[state]
+
+
+def named_values(state: str, result: cbefore.StepResult | None) -> list[NamedValue]:
+    """The NAMED_VALUE_FLOATs of daemon ``state`` with the monitor's last step ``result``:
+    ``cbf_dtloc`` (time to LOC, s; -1 when none), ``cbf_p`` (largest window probability, 0
+    unless monitoring), ``cbf_state`` (:data:`WIRE_CODES`)."""
+    dt = -1.0
+    p = 0.0
+    if result is not None and state in ("forecast", "loc", "nominal"):
+        d = result.dt_loc_s
+        dt = float(d) if d is not None and math.isfinite(d) else -1.0
+        probs = [x for x in result.window_probability if math.isfinite(x)]
+        p = max(probs) if probs else 0.0
+    return [
+        NamedValue("cbf_dtloc", dt),
+        NamedValue("cbf_p", p),
+        NamedValue("cbf_state", float(state_code(state))),
+    ]

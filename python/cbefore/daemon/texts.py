@@ -11,7 +11,7 @@ import math
 
 from cbefore import mavlink_ids as mav
 
-__all__ = ["no_esc_notice", "rate_notice", "state_message"]
+__all__ = ["no_esc_notice", "rate_notice", "refused_notice", "state_message"]
 
 
 def _fmt_hz(x: float | None) -> str:
@@ -80,4 +80,12 @@ def no_esc_notice(sysid: int, kind: str, esc_names: list[str], waited_s: float) 
     return (
         f"no ESC telemetry ({', '.join(esc_names)}) from autopilot {sysid} after "
         f"{waited_s:.0f} s; {hint}; still waiting and re-requesting"
+    )
+
+
+def refused_notice(message: str | None, result: int) -> str:
+    """The stderr notice of a stream request the autopilot refused (MAV_RESULT ``result``)."""
+    answer = mav.enum_name("MAV_RESULT", result) or str(result)
+    return (
+        f"autopilot answered SET_MESSAGE_INTERVAL({message}) with {answer}; the stream may not come"
     )
