@@ -30,32 +30,14 @@ from typing import Any
 
 import numpy as np
 
-import cbefore
 from cbefore.profiles import save_profile
 from cbefore.sim import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from support.fake_autopilot import FakeAutopilot, free_udp_port
+from support.flights import calibrated_profile
 
-LAYOUT = "betaflight-quadx"
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def calibrated_profile() -> cbefore.Profile:
-    """cinego u_p/u_q profile with a nominal reference from simulated nominal flights."""
-    flights = [simulate("nominal", "cinego", s) for s in range(100, 104)]
-    e = np.concatenate(
-        [
-            np.asarray(cbefore.ews(f.rpm, layout=LAYOUT, detrend_window=25, ac1_window=50))[
-                (f.t_s > 1.5) & (f.rpm.mean(axis=1) > 3000)
-            ]
-            for f in flights
-        ]
-    )
-    nominal = {sig: e[:, k][np.isfinite(e[:, k])] for k, sig in enumerate(("u_p", "u_q"))}
-    return cbefore.Profile.from_preset(
-        "cinego", layout=LAYOUT, nominal=nominal, signals=["u_p", "u_q"], settle_time_s=1.0
-    )
 
 
 def cpu_s(pid: int) -> float:
