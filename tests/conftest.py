@@ -10,8 +10,15 @@ import pytest
 
 import cbefore
 from cbefore.profiles import save_profile
+from cbefore.sim import Flight, simulate
 from support.flights import calibrated_profile
 from support.harness import Daemon
+
+
+@pytest.fixture(scope="session")
+def loc_flight() -> Flight:
+    """The yaw-LOC flight (seed 0) the daemon tests stream (manoeuvre at its default time)."""
+    return simulate("yaw-loc", "cinego", 0)
 
 
 @pytest.fixture(scope="session")
