@@ -10,13 +10,21 @@ import pytest
 
 import cbefore
 from cbefore.profiles import save_profile
-from test_daemon import Daemon, _calibrated
+from cbefore.sim import Flight, simulate
+from support.flights import calibrated_profile
+from support.harness import Daemon
+
+
+@pytest.fixture(scope="session")
+def loc_flight() -> Flight:
+    """The yaw-LOC flight (seed 0) the daemon tests stream (manoeuvre at its default time)."""
+    return simulate("yaw-loc", "cinego", 0)
 
 
 @pytest.fixture(scope="session")
 def profile() -> cbefore.Profile:
     """The {u_p, u_q} CineGo profile calibrated on four simulated nominal flights."""
-    return _calibrated()
+    return calibrated_profile()
 
 
 @pytest.fixture(scope="session")
@@ -30,7 +38,7 @@ def profile_file(profile: cbefore.Profile, tmp_path_factory: pytest.TempPathFact
 @pytest.fixture(scope="session")
 def profile_200() -> cbefore.Profile:
     """The same calibration at 200 Hz (ArduPilot's ESC telemetry rate)."""
-    return _calibrated(rate_hz=200.0)
+    return calibrated_profile(rate_hz=200.0)
 
 
 @pytest.fixture(scope="session")

@@ -1,25 +1,17 @@
-"""Tests of ``cbefore monitor``: the core logic with time passed in, then the real daemon.
+"""Tests of the real ``cbefore monitor`` (the core's decisions alone: tests/test_daemon_core.py).
 
 The end-to-end tests run ``python -m cbefore monitor`` as a subprocess against
-``tests/fake_autopilot.py`` (pymavlink, UDP/TCP on loopback, simulated flights, mostly
+``tests/support/fake_autopilot.py`` (pymavlink, UDP/TCP on loopback, simulated flights, mostly
 accelerated: sender timestamps advance at flight time while packets go out faster) and check
 what comes back over the same link (STATUSTEXT, NAMED_VALUE_FLOAT, HEARTBEAT) and the event log.
-The profile is calibrated on simulated nominal flights with the u_p/u_q stack (u_r's AC1 does
-not rise on the simulator).
+The profile is :func:`support.flights.calibrated_profile` (the ``profile`` fixture).
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
 import random
-import select
 import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,377 +20,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-import cbefore
-from cbefore.daemon import (
-    DaemonConfig,
-    DaemonCore,
-    Event,
-    Heartbeat,
-    NamedValue,
-    Notice,
-    SenderTimer,
-    SetMessageInterval,
-    StatusText,
-    StatusTextLimiter,
-    StreamRequester,
-    Vehicle,
-    classify_heartbeat,
-    parse_connect,
-    state_message,
-)
 from cbefore.errors import ConfigError
 from cbefore.sim import simulate
-from cbefore.sources.mavlink import load_dialect
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
-from fault_proxy import Fault, FaultProxy, Window
-
-LAYOUT = "betaflight-quadx"
-LATE_MANOEUVRE = {"manoeuvre_start_s": 8.0}
-
-
-# ---------------------------------------------------------------------------- fixtures
-def _calibrated(rate_hz: float = 500.0) -> cbefore.Profile:
-    flights = [simulate("nominal", "cinego", s, rate_hz=rate_hz) for s in range(100, 104)]
-    probe = cbefore.Profile.from_preset(
-        "cinego",
-        layout=LAYOUT,
-        nominal={"u_p": [0.0, 0.5], "u_q": [0.0, 0.5]},
-        signals=["u_p", "u_q"],
-        rate_hz=rate_hz,
-    )
-    _, ma, ac = probe.ews_specs[0]
-    e = np.concatenate(
-        [
-            np.asarray(cbefore.ews(f.rpm, layout=LAYOUT, detrend_window=ma, ac1_window=ac))[
-                (f.t_s > 1.5) & (f.rpm.mean(axis=1) > 3000)
-            ]
-            for f in flights
-        ]
-    )
-    nominal = {sig: e[:, k][np.isfinite(e[:, k])] for k, sig in enumerate(("u_p", "u_q"))}
-    return cbefore.Profile.from_preset(
-        "cinego",
-        layout=LAYOUT,
-        nominal=nominal,
-        signals=["u_p", "u_q"],
-        settle_time_s=1.0,
-        rate_hz=rate_hz,
-    )
-
-
-@pytest.fixture(scope="module")
-def loc_flight() -> Any:
-    return simulate("yaw-loc", "cinego", 0)
-
-
-def _first_state_time(flight: Any, prof: cbefore.Profile, states: tuple[str, ...]) -> float | None:
-    r = cbefore.Monitor(prof).run(flight.rpm)
-    names = np.asarray(cbefore.STATE_NAMES)[r.state]
-    idx = np.flatnonzero(np.isin(names, states))
-    return float(flight.t_s[idx[0]]) if idx.size else None
-
-
-def test_chosen_flight_warns_before_loc_offline(profile: cbefore.Profile, loc_flight: Any) -> None:
-    tw = _first_state_time(loc_flight, profile, ("forecast",))
-    assert tw is not None and loc_flight.loc_time_s is not None
-    assert tw < loc_flight.loc_time_s - 0.3
-    late = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
-    tl = _first_state_time(late, profile, ("forecast",))
-    assert tl is not None and late.loc_time_s is not None and 8.0 < tl < late.loc_time_s
-    for seed in (0, 1):
-        nominal = simulate("nominal", "cinego", seed)
-        assert _first_state_time(nominal, profile, ("loc",)) is None
-
-
-# --------------------------------------------------------------------------- core logic
-def test_classify_heartbeat() -> None:
-    assert classify_heartbeat(1, 2, 12) == "vehicle"  # PX4 quad
-    assert classify_heartbeat(1, 13, 3) == "vehicle"  # ArduPilot hexa
-    assert classify_heartbeat(190, 2, 12) == "ignore"  # not the autopilot component
-    assert classify_heartbeat(1, 6, 8) == "ignore"  # GCS
-    assert classify_heartbeat(191, 18, 8) == "ignore"  # onboard computer
-    assert classify_heartbeat(1, 1, 3) == "not_multirotor"  # plane
-    v = Vehicle(1, 1, 2, 3)
-    assert v.kind == "ardupilot" and v.esc_message_ids(4) == (11030,)
-    assert Vehicle(1, 1, 14, 3).esc_message_ids(8) == (11030, 11031)
-    assert Vehicle(1, 1, 2, 12).esc_message_ids(4) == (291,)
-
-
-def test_statustext_limiter_dedupe_burst_latest_wins() -> None:
-    lim = StatusTextLimiter(burst=2, refill_s=1.0, dedupe_s=2.0)
-    w = StatusText(4, "cbefore: LOC in 0.40s")
-    assert lim.submit(0.0, "forecast", w) == w
-    assert lim.submit(0.1, "forecast", StatusText(4, "cbefore: LOC in 0.30s")) is None  # dedupe
-    assert lim.submit(0.2, "nominal", StatusText(6, "cbefore: nominal")) is not None
-    # bucket empty: queued, the latest wins
-    assert lim.submit(0.3, "degraded:gap", StatusText(5, "gap")) is None
-    assert lim.submit(0.4, "warming_up", StatusText(6, "warm")) is None
-    assert lim.poll(0.5) is None
-    released = lim.poll(1.5)
-    assert released is not None and released.text == "warm"
-    # WARNING and CRITICAL pass without a token
-    assert lim.submit(1.55, "forecast", StatusText(4, "cbefore: LOC in 0.2s")) is not None
-    assert lim.submit(1.6, "loc", StatusText(2, "cbefore: LOC now")) is not None
-    assert lim.submit(1.7, "loc", StatusText(2, "cbefore: LOC now")) is None
-    assert len(StatusText(4, "x" * 80).text) == 50
-
-
-def test_state_messages_fit_statustext() -> None:
-    for state in (*cbefore.STATE_NAMES, "waiting"):
-        for reason in (None, "gap", "too_slow", "no_telemetry", "link_lost"):
-            sev, text, key = state_message(state, reason, 12345.678, 199.7, 450.0)
-            assert len(text) <= 50 and text.startswith("cbefore:") and 0 <= sev <= 7 and key
-    assert state_message("forecast", dt_loc_s=0.4213) == (4, "cbefore: LOC in 0.42s", "forecast")
-    assert state_message("loc")[0] == 2
-    assert state_message("degraded", "too_slow", None, 200.0, 450.0)[1] == (
-        "cbefore: ESC 200Hz < 450Hz needed"
-    )
-
-
-def test_stream_requester_backoff_and_acks() -> None:
-    v = Vehicle(1, 1, 2, 12)
-    rq = StreamRequester(v, {291: 500.0, 30: 50.0}, rerequest_s=2.0, max_rerequest_s=8.0)
-    first = rq.poll(0.0, esc_fresh=False)
-    assert [(r.message_id, r.interval_us) for r in first] == [(291, 2000), (30, 20000)]
-    assert rq.poll(1.0, False) == []
-    assert len(rq.poll(2.0, False)) == 2  # re-request after 2 s
-    assert rq.poll(5.0, False) == [] and len(rq.poll(6.0, False)) == 2  # then after 4 s
-    assert rq.on_ack(0) == 291 and rq.on_ack(3) == 30 and rq.results == {291: 0, 30: 3}
-    assert rq.expired(10.0) == [30, 291]  # the later requests were never acknowledged
-    assert rq.expired(20.0) == []  # reported once
-    assert rq.poll(20.0, True) == [] and rq.poll(21.0, True) == []  # stream flows
-    assert rq.poll(22.5, False) == [] and len(rq.poll(23.1, False)) == 2  # stopped: 2 s
-    rq.restart()
-    assert len(rq.poll(23.2, False)) == 2
-
-
-def test_sender_timer() -> None:
-    t = SenderTimer()
-    assert t.now(5.0) is None
-    t.sample(100.0, 5.0)
-    assert t.now(5.0) == 100.0 and t.now(5.25) == pytest.approx(100.25) and t.now(4.0) == 100.0
-
-
-def test_parse_connect_loopback_default() -> None:
-    assert parse_connect("udpin:14550").url == "udpin:127.0.0.1:14550"
-    assert parse_connect("udp::14550").url == "udpin:127.0.0.1:14550"
-    assert parse_connect("udpin:127.0.0.1:14550").warning is None
-    exposed = parse_connect("udpin:0.0.0.0:14550")
-    assert exposed.url == "udpin:0.0.0.0:14550" and exposed.warning
-    assert parse_connect("tcp:192.168.1.2:5760").kind == "tcp"
-    assert parse_connect("udpout:10.0.0.1:14550").warning is None  # sends, does not listen
-    s = parse_connect("/dev/ttyACM0,57600")
-    assert (s.kind, s.url, s.baud) == ("serial", "/dev/ttyACM0", 57600)
-    for bad in ("", "foo", "udpin:127.0.0.1:x", "http:1:2", "udpin:70000"):
-        with pytest.raises(ConfigError):
-            parse_connect(bad)
-
-
-class _Msgs:
-    """Real pymavlink messages (encoded and decoded with the dialect) for the core tests."""
-
-    def __init__(self, sysid: int = 1) -> None:
-        self.mod = load_dialect()
-        self.tx = self.mod.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.rx = self.mod.MAVLink(None)
-
-    def _rt(self, msg: Any) -> Any:
-        return self.rx.decode(bytearray(msg.pack(self.tx)))
-
-    def heartbeat(self, autopilot: int = 12, armed: bool = True) -> Any:
-        return self._rt(self.tx.heartbeat_encode(2, autopilot, 129 if armed else 1, 0, 4))
-
-    def esc(self, t_s: float, rpm: Any) -> Any:
-        r = [int(x) for x in rpm]
-        return self._rt(self.tx.esc_status_encode(0, int(t_s * 1e6), r, [0.0] * 4, [0.0] * 4))
-
-    def ack(self, result: int = 0) -> Any:
-        return self._rt(self.tx.command_ack_encode(511, result))
-
-
-def _core_with_vehicle(profile: cbefore.Profile) -> tuple[DaemonCore, _Msgs]:
-    """A daemon core that has heard the PX4 vehicle's HEARTBEAT at local time 0."""
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    core.on_message(msgs.heartbeat(), 0.0)
-    return core, msgs
-
-
-def _drive(
-    core: DaemonCore,
-    msgs: _Msgs,
-    flight: Any,
-    t0: float,
-    skip: Callable[[float], bool] = lambda t: False,
-    tick_s: float = 0.01,
-) -> list[tuple[float, Any]]:
-    """Feeds a flight at real time on a simulated local clock; timer every ``tick_s``."""
-    out: list[tuple[float, Any]] = []
-    next_tick = t0
-    for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
-        now = t0 + float(t) + 0.0003
-        while next_tick <= now:
-            out += [(next_tick, a) for a in core.on_timer(next_tick)]
-            next_tick += tick_s
-        if not skip(float(t)):
-            out += [(now, a) for a in core.on_message(msgs.esc(100.0 + float(t), rpm), now)]
-    return out
-
-
-def _states(actions: list[tuple[float, Any]]) -> list[tuple[float, str, str | None]]:
-    return [
-        (now, a.record["state"], a.record["reason"])
-        for now, a in actions
-        if isinstance(a, Event) and a.record["event"] == "state"
-    ]
-
-
-def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profile) -> None:
-    flight = simulate("yaw-loc", "cinego", 0, overrides=LATE_MANOEUVRE)
-    msgs = _Msgs()
-    core = DaemonCore(profile, DaemonConfig(), now=0.0)
-    acts = [(0.0, a) for a in core.on_message(msgs.heartbeat(), 0.0)]
-    reqs = [a for _, a in acts if isinstance(a, SetMessageInterval)]
-    assert {r.message_id for r in reqs} == {291, 30} and reqs[0].interval_us == 2000
-    core.on_message(msgs.ack(), 0.01)
-    core.on_message(msgs.ack(), 0.01)
-    t0 = 1.0
-    acts += _drive(core, msgs, flight, t0, skip=lambda t: 3.0 <= t < 3.6)
-    states = _states(acts)
-    degraded = [s for s in states if s[1] == "degraded" and s[2] == "gap"]
-    assert degraded, states
-    last_before_gap = t0 + float(flight.t_s[flight.t_s < 3.0][-1])
-    assert degraded[0][0] - last_before_gap <= 0.1
-    after = [s for s in states if s[0] > degraded[0][0]]
-    assert [s[1] for s in after[:3]] == ["inactive", "warming_up", "nominal"]
-    # no alert caused by the gap: nothing between the gap and the manoeuvre
-    assert not [s for s in after if s[1] in ("forecast", "loc") and s[0] < t0 + 8.0]
-    warn = [s for s in after if s[1] == "forecast"]
-    assert warn and warn[0][0] < t0 + flight.loc_time_s
-    texts = [(a.severity, a.text) for _, a in acts if isinstance(a, StatusText)]
-    assert (5, "cbefore: degraded: telemetry gap") in texts
-    assert any(sev == 4 and t.startswith("cbefore: LOC in ") for sev, t in texts)
-    hbs = [a for _, a in acts if isinstance(a, Heartbeat)]
-    assert {h.system_status for h in hbs} >= {3, 4}
-    nvs = {a.name for _, a in acts if isinstance(a, NamedValue)}
-    assert nvs == {"cbf_dtloc", "cbf_p", "cbf_state"}
-
-
-def test_core_link_closed_is_degraded_at_once_and_cleared_by_traffic(
-    profile: cbefore.Profile,
-) -> None:
-    flight = simulate("nominal", "cinego", 0, duration_s=4.0)
-    core, msgs = _core_with_vehicle(profile)
-    _drive(core, msgs, flight, 1.0)
-    acts = core.on_link_closed(5.5)
-    assert _states([(5.5, a) for a in acts]) == [(5.5, "degraded", "link_lost")]
-    assert core.counters["link_losses"] == 1
-    assert core.on_link_closed(5.6) == []  # once
-    # the runner logs link events itself; traffic clears the state without another one
-    acts = core.on_message(msgs.heartbeat(), 6.0)
-    assert not [a for a in acts if isinstance(a, Event) and a.record["event"] == "link"]
-    assert core.link_lost is False
-
-
-def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(
-    profile: cbefore.Profile,
-) -> None:
-    flight = simulate("nominal", "cinego", 0, duration_s=5.0)
-    core, msgs = _core_with_vehicle(profile)
-    k = iter(range(10**9))
-    # 500 Hz, then 2 of every 5 samples from 3 s: the 0.1 s window trips, the 1 s rate is fine
-    acts = _drive(core, msgs, flight, 1.0, skip=lambda t: t >= 3.0 and next(k) % 5 >= 2)
-    notes = [a.text for _, a in acts if isinstance(a, Notice) and a.text.startswith("ESC")]
-    assert len(notes) == 1 and notes[0].startswith("ESC telemetry rate dropped"), notes
-    assert ("degraded", "too_slow") in [(s, r) for _, s, r in _states(acts)]
-
-
-def test_core_too_slow_and_foreign_systems(profile: cbefore.Profile) -> None:
-    slow = simulate("nominal", "cinego", 3, rate_hz=200.0)
-    msgs = _Msgs()
-    intruder = _Msgs(sysid=7)
-    core2 = DaemonCore(profile, DaemonConfig(target_system=1), now=0.0)
-    assert core2.on_message(intruder.heartbeat(), 0.0) == [] and core2.vehicle is None
-    core2.on_message(msgs.heartbeat(), 0.0)
-    assert core2.vehicle is not None and core2.vehicle.sysid == 1
-    core2.on_message(intruder.esc(1.0, [1, 2, 3, 4]), 0.1)
-    assert core2.counters["ignored_system"] >= 1 and core2.counters["vectors"] == 0
-    acts = _drive(core2, msgs, slow, 1.0)
-    states = _states(acts)
-    assert ("degraded", "too_slow") in [(s, r) for _, s, r in states]
-    texts = [a.text for _, a in acts if isinstance(a, StatusText)]
-    assert "cbefore: ESC 200Hz < 450Hz needed" in texts
-    assert not [s for s in states if s[1] in ("forecast", "loc")]
+from support.fake_autopilot import FakeAutopilot, free_tcp_port, free_udp_port
+from support.fault_proxy import Fault, FaultProxy, Window
+from support.flights import LATE_MANOEUVRE, LAYOUT
+from support.harness import Daemon, assert_warned_before_loc, play_out, wait_for
+from support.tcp_bridge import TcpBridge
 
 
 # ---------------------------------------------------------------------- the real daemon
-class Daemon:
-    """``python -m cbefore monitor`` as a subprocess."""
-
-    def __init__(self, tmp: Path, connect: str, *args: str) -> None:
-        self.events_path = tmp / f"events_{time.monotonic_ns()}.jsonl"
-        self.err_path = tmp / f"stderr_{time.monotonic_ns()}.txt"
-        self._err = self.err_path.open("wb")
-        env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
-        cmd = [sys.executable, "-m", "cbefore", "monitor", "--connect", connect]
-        cmd += ["--events", str(self.events_path), *args]
-        self.proc = subprocess.Popen(
-            cmd, stdout=subprocess.DEVNULL, stderr=self._err, stdin=subprocess.DEVNULL, env=env
-        )
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            code = self.proc.wait(timeout)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
-            self._err.close()
-        return code
-
-    def stderr(self) -> str:
-        return self.err_path.read_text(errors="replace")
-
-    def events(self) -> list[dict[str, Any]]:
-        if not self.events_path.exists():
-            return []
-        lines = self.events_path.read_text().splitlines()
-        return [json.loads(line) for line in lines if line.endswith("}")]
-
-    def states(self) -> list[dict[str, Any]]:
-        return [e for e in self.events() if e["event"] == "state"]
-
-
-def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def _play_out(fake: FakeAutopilot, timeout: float, linger: float = 0.3) -> None:
-    """Waits for the fake autopilot's stream to end, lets the daemon answer, stops the fake."""
-    try:
-        wait_for(fake.finished_stream.is_set, timeout, "the stream to finish")
-        time.sleep(linger)
-    finally:
-        fake.stop()
-
-
-def _assert_warned_before_loc(fake: FakeAutopilot, flight: Any, marker: str = "LOC") -> None:
-    """The autopilot heard a WARNING STATUSTEXT containing ``marker`` before the flight's LOC."""
-    texts = fake.statustexts()
-    warn = [(ft, text) for ft, sev, text in texts if sev == 4 and marker in text]
-    assert warn and warn[0][0] is not None and warn[0][0] < flight.loc_time_s, (warn, texts)
-
-
 def _check_outputs(fake: FakeAutopilot) -> None:
     hbs = [r.msg for r in fake.messages("HEARTBEAT")]
     assert hbs, "no HEARTBEAT from the daemon"
@@ -423,13 +54,18 @@ def test_px4_accelerated_warns_before_loc_and_sigint(
     assert d.stop(signal.SIGINT) == 0
     reqs = {(mid, iv) for _, mid, iv in fake.requests}
     assert (291, 2000) in reqs and (30, 20000) in reqs
-    _assert_warned_before_loc(fake, loc_flight, "LOC in")
+    assert_warned_before_loc(fake, loc_flight, "LOC in")
     _check_outputs(fake)
     ev = d.events()
     assert ev[0]["event"] == "start" and ev[-1]["event"] == "summary" and ev[-1]["signal"] == 2
     fc = next(e for e in d.states() if e["state"] == "forecast")
     assert len(fc["window_probability"]) == 3 and len(fc["posterior"]) == 2
     assert fc["dt_loc"] > 0 and fc["alert"].startswith("cbefore: LOC in")
+    # t is the fake autopilot's own clock: its stamps are boot time (20 s + local time since
+    # it started, accelerated), and the forecast's step is one of the flight's samples
+    stamps = fake.stream_start_boot_s + loc_flight.t_s
+    assert float(np.min(np.abs(stamps - fc["t"]))) < 2e-6, (fc["t"], stamps[:3])
+    assert -1e-9 <= fc["esc_time_us"] / 1e6 - fc["t"] < 0.01, fc
     assert ev[-1]["stream"]["accepted"] == len(loc_flight.t_s)
     assert "autopilot found: system 1 component 1, px4" in d.stderr()
 
@@ -442,9 +78,9 @@ def test_realtime_px4_stream(
     fake = FakeAutopilot([loc_flight], target=("127.0.0.1", port), speed=1.0)
     fake.record_sends = True
     fake.start()
-    _play_out(fake, 20, linger=0.2)
+    play_out(fake, 20, linger=0.2)
     assert d.stop() == 0
-    _assert_warned_before_loc(fake, loc_flight, marker="")
+    assert_warned_before_loc(fake, loc_flight, marker="")
     summary = d.events()[-1]
     assert summary["measured_rate_hz"] == pytest.approx(500.0, rel=0.02)
     assert summary["processing_latency_us"]["p50"] < 2000
@@ -551,70 +187,13 @@ def test_udp_link_loss_and_autopilot_restart(
     assert d.stop() == 0
     err = d.stderr()
     assert "link lost" in err and "restored" in err
+    assert "no COMMAND_ACK" not in err  # requests of the lost link were dropped, not timed out
     assert second.requests, "the daemon did not request the stream again"
     reasons = [e["reason"] for e in d.states() if e["state"] == "degraded"]
     assert "link_lost" in reasons
     late = [e for e in d.states() if e["mono"] > (second.stream_start_mono or 0.0)]
     assert "nominal" in [e["state"] for e in late]
     assert d.events()[-1]["assembler"]["clock_resets"] >= 1
-
-
-class _TcpBridge:
-    """A router that connects to both ends: the autopilot's TCP server and the daemon's
-    ``tcpin`` listener, pumping bytes both ways; :meth:`cut` drops the daemon side for a while
-    (a restarting router), bytes meanwhile are lost."""
-
-    def __init__(self, autopilot_port: int, daemon_port: int) -> None:
-        self.up = socket.create_connection(("127.0.0.1", autopilot_port), timeout=5.0)
-        self.daemon_port = daemon_port
-        self.down: socket.socket | None = None
-        self.cut_until = 0.0
-        self.connects = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def start(self) -> _TcpBridge:
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        for sock in (self.up, self.down):
-            if sock is not None:
-                sock.close()
-
-    def cut(self, seconds: float) -> None:
-        self.cut_until = time.monotonic() + seconds
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if self.down is not None and now < self.cut_until:
-                self.down.close()
-                self.down = None
-            if self.down is None and now >= self.cut_until:
-                try:
-                    self.down = socket.create_connection(("127.0.0.1", self.daemon_port), 0.2)
-                    self.connects += 1
-                except OSError:  # the daemon is listening again only after its backoff
-                    time.sleep(0.05)
-            socks = [self.up] + ([self.down] if self.down is not None else [])
-            ready, _, _ = select.select(socks, [], [], 0.01)
-            for sock in ready:
-                try:
-                    data = sock.recv(65536)
-                except OSError:
-                    data = b""
-                if sock is self.up:
-                    if self.down is not None and data:
-                        with contextlib.suppress(OSError):
-                            self.down.sendall(data)
-                elif data:
-                    self.up.sendall(data)
-                else:  # the daemon closed its side
-                    self.down.close()
-                    self.down = None
 
 
 def test_tcpin_listener_accepts_relistens_and_warns(
@@ -624,7 +203,7 @@ def test_tcpin_listener_accepts_relistens_and_warns(
     fake = FakeAutopilot([loc_flight], tcp_port=ap_port, speed=2.0).start()
     d = daemons(f"tcpin:127.0.0.1:{d_port}", "--profile", str(profile_file))
     wait_for(lambda: "connected: tcpin" in d.stderr(), 10, "the listener")
-    bridge = _TcpBridge(ap_port, d_port).start()
+    bridge = TcpBridge(ap_port, d_port).start()
     try:
         wait_for(lambda: (fake.flight_time(time.monotonic()) or 0.0) > 2.0, 20, "2 s of flight")
         bridge.cut(0.6)  # the router restarts: the daemon sees its client close
@@ -642,7 +221,7 @@ def test_tcpin_listener_accepts_relistens_and_warns(
     assert reasons and reasons[0] == "link_lost"
     # after the router came back, the daemon warned before LOC, and the warning reached the
     # autopilot through the listener's accepted socket
-    _assert_warned_before_loc(fake, loc_flight)
+    assert_warned_before_loc(fake, loc_flight)
 
 
 def test_udpout_sends_first_and_warns(
@@ -658,10 +237,10 @@ def test_udpout_sends_first_and_warns(
     _, daemon_addr = sock.recvfrom(65536)  # its HEARTBEAT: now the autopilot knows where
     sock.settimeout(None)
     fake = FakeAutopilot([loc_flight], target=daemon_addr, speed=4.0, sock=sock).start()
-    _play_out(fake, 30)
+    play_out(fake, 30)
     assert d.stop() == 0
     assert {mid for _, mid, _ in fake.requests} >= {291}
-    _assert_warned_before_loc(fake, loc_flight)
+    assert_warned_before_loc(fake, loc_flight)
 
 
 def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file: Path) -> None:
@@ -684,6 +263,7 @@ def test_tcp_reconnect_with_backoff(daemons: Callable[..., Daemon], profile_file
     assert d.stop() == 0
     err = d.stderr()
     assert err.count("connected: tcp:127.0.0.1") >= 2 and "cannot connect" in err
+    assert "no COMMAND_ACK" not in err  # nothing was requested into the closed link
     assert second.requests
     assert d.events()[-1]["connects"] >= 2
 
@@ -740,7 +320,7 @@ def test_ardupilot_style_rate_check_and_signing(
     fake = FakeAutopilot(
         [flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0, signing_key=key
     ).start()
-    _play_out(fake, 20)
+    play_out(fake, 20)
     assert d.stop() == 0
     assert ("ESC_TELEMETRY_1_TO_4", 5000) in {
         ("ESC_TELEMETRY_1_TO_4", iv) for _, mid, iv in fake.requests if mid == 11030
@@ -764,6 +344,7 @@ def test_require_signed_drops_unsigned_autopilot(
     port = free_udp_port()
     d = daemons(f"udpin:127.0.0.1:{port}", *args, "--signing-key-file", str(key_file),
                 "--require-signed")  # fmt: skip
+    d.wait_ready()
     fake = FakeAutopilot([flight], target=("127.0.0.1", port), style="ardupilot", speed=4.0)
     fake.start()
     try:
@@ -785,7 +366,7 @@ def test_require_signed_drops_unsigned_autopilot(
         signing_key=key,
         sign_outgoing=True,
     ).start()
-    _play_out(fake, 20)
+    play_out(fake, 20)
     assert d.stop() == 0
     assert fake.requests
     assert "nominal" in [e["state"] for e in d.states()]
@@ -846,14 +427,32 @@ def test_signing_key_sources(tmp_path: Path) -> None:
         load_signing_key(None, str(tmp_path / "missing"))
 
 
+def test_monitor_layout_must_match_the_profile(
+    profile_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--layout with --profile: the profile's own layout is accepted, another is refused."""
+    from cbefore.cli import main
+
+    args = ["monitor", "--profile", str(profile_file), "--connect", "udpin:127.0.0.1:1"]
+    assert main([*args, "--layout", "px4-quadx"]) == 3
+    assert "--layout px4-quadx differs from the profile's layout " + LAYOUT in (
+        capsys.readouterr().err
+    )
+    assert main([*args, "--layout", LAYOUT, "--max-runtime", "0.2"]) == 0
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--tick-ms", "0"], "--tick-ms must be 1..50"),
-        (["--udp-rcvbuf", "100"], "--udp-rcvbuf must be 4096"),
-        (["--link-timeout", "0"], "must be positive"),
-        (["--require-signed"], "--require-signed needs"),
-        (["--signing-link-id", "300"], "--signing-link-id must be 0..255"),
+        (["--tick-ms", "0"], "--tick-ms: tick_s must be >= 0.001 and <= 0.05 s"),
+        (["--tick-ms", "60"], "--tick-ms: tick_s must be >= 0.001 and <= 0.05 s"),
+        (["--udp-rcvbuf", "100"], "--udp-rcvbuf: udp_rcvbuf must be 4096..268435456"),
+        (["--link-timeout", "0"], "--link-timeout: link_timeout_s must be > 0"),
+        (["--attitude-rate", "-1"], "--attitude-rate: attitude_hz must be > 0"),
+        (["--require-signed"], "--require-signed: require_signed needs a signing key"),
+        (["--signing-link-id", "300"], "--signing-link-id: signing_link_id must be 0..255"),
+        (["--target-system", "0"], "--target-system: target_system must be 1..255"),
+        (["--max-runtime", "0"], "--max-runtime: max_runtime_s must be > 0"),
         (["--connect", "bogus"], "expected udpin:HOST:PORT"),
     ],
 )

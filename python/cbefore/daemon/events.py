@@ -2,9 +2,16 @@
 
 Lines have an ``event`` key: ``start``, ``vehicle`` (autopilot identified), ``ack``
 (COMMAND_ACK of a stream request), ``link`` (lost/restored), ``state`` (a state change, with
-``t`` on the sender's clock, ``dt_loc``, per-window probabilities, per-signal posteriors, EWS,
-health) and ``summary`` (counters and latency at exit). Non-finite numbers are written as
-``null``, so every line is strict JSON.
+``dt_loc``, per-window probabilities, per-signal posteriors, EWS, health) and ``summary``
+(counters and latency at exit). Non-finite numbers are written as ``null``, so every line is
+strict JSON.
+
+Clocks of a ``state`` line: ``t`` is the autopilot's own clock (seconds as it stamps its
+telemetry: ESC_STATUS ``time_usec``, or for ArduPilot the ``time_boot_ms`` of the ATTITUDE sent
+with the ESC_TELEMETRY; :class:`cbefore.daemon.clock.AutopilotClock`), null when the telemetry
+carried no stamp; ``mono``, ``recv_mono`` and ``sent_mono`` are the companion computer's
+CLOCK_MONOTONIC; ``esc_time_us`` is the raw stamp of the last ESC packet. docs/deployment.md
+has every field.
 """
 
 from __future__ import annotations
@@ -14,9 +21,68 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
-__all__ = ["EventLog"]
+if TYPE_CHECKING:
+    import cbefore
+    from cbefore.daemon.actions import StatusText
+
+__all__ = ["EventLog", "finite", "finite_list", "state_record"]
+
+
+def finite(x: float | None) -> float | None:
+    """``x`` as a float, None when it is None or not finite."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def finite_list(xs: list[float]) -> list[float | None]:
+    """:func:`finite` of each value."""
+    return [finite(x) for x in xs]
+
+
+def state_record(
+    *,
+    state: str,
+    prev: str,
+    reason: str | None,
+    t: float | None,
+    mono: float,
+    recv_mono: float | None,
+    esc_time_us: int | None,
+    dt_loc: float | None,
+    result: cbefore.StepResult | None,
+    stream: cbefore.StreamMonitor,
+    severity: int,
+    alert: StatusText | None,
+) -> dict[str, Any]:
+    """The ``state`` line of a change to ``state`` (docs/deployment.md lists the fields):
+    ``result`` is the monitor's step that caused it (None for a change the daemon decided: gap
+    timer, link lost, no telemetry), ``severity`` that of its STATUSTEXT, ``alert`` the STATUSTEXT
+    sent (None when rate-limited)."""
+    r = result
+    return {
+        "event": "state",
+        "t": finite(t),
+        "mono": mono,
+        "recv_mono": recv_mono,
+        "esc_time_us": esc_time_us,
+        "state": state,
+        "prev": prev,
+        "reason": reason,
+        "dt_loc": finite(dt_loc),
+        "window_probability": finite_list(r.window_probability) if r is not None else None,
+        "posterior": [finite_list(p) for p in r.posterior] if r is not None else None,
+        "ews": finite_list(r.ews) if r is not None else None,
+        "sample": r.sample if r is not None else None,
+        "health": stream.health,
+        "rate_hz": finite(stream.measured_rate_hz),
+        "recent_rate_hz": finite(stream.recent_rate_hz),
+        "alert": alert.text if alert is not None else None,
+        "severity": severity,
+    }
 
 
 def _clean(x: Any) -> Any:
