@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 // the crate's own CRC, so CRC_EXTRA is computed by the code that checks frames
 #[path = "src/crc.rs"]
+#[allow(dead_code)] // the build script needs only the accumulator
 mod crc;
 use crc::{x25_accumulate as x25, X25_INIT};
 
