@@ -9,14 +9,15 @@
 # through RUSTC_BOOTSTRAP=1 (the stable toolchain ships the ASan runtime). CBEFORE_FUZZ_STRICT=1
 # also enforces the checks of open findings (docs/reliability.md). Crash inputs land in
 # fuzz/artifacts/<target>/; copy them into fuzz/regressions/<target>/ (they are then replayed by
-# `cargo test -p cbefore-core --test fuzz_regressions`). The working corpus grows in
+# `cargo test -p cbefore-core --test fuzz_regressions`, or for tlog_decode by
+# `cargo test -p cbefore-mavlink --test fuzz_regressions`). The working corpus grows in
 # fuzz/corpus-work/ (git-ignored), seeded from fuzz/corpus/.
 set -euo pipefail
 secs="${1:-20}"
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(stream_push profile_json restore_state)
+    targets=(stream_push profile_json restore_state tlog_decode)
 fi
 cd "$(dirname "$0")/../fuzz"
 command -v cargo-fuzz >/dev/null || { echo "cargo-fuzz missing: cargo install cargo-fuzz" >&2; exit 2; }

@@ -1,5 +1,7 @@
-//! Shared fuzz checks; the same file is included by `crates/cbefore-core/tests/fuzz_regressions.rs`.
+//! Shared fuzz checks; `checks.rs` is included by `crates/cbefore-core/tests/fuzz_regressions.rs`,
+//! `tlog_checks.rs` by `crates/cbefore-mavlink/tests/fuzz_regressions.rs`.
 pub mod checks;
+pub mod tlog_checks;
 
 /// A counting global allocator (each target installs one; see `counting_allocator!`).
 #[macro_export]

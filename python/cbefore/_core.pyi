@@ -9,6 +9,7 @@ import numpy.typing as npt
 __all__ = [
     "AR2_STATUS_NAMES",
     "BUILTIN_LAYOUTS",
+    "EscAssembler",
     "PRESETS",
     "PROFILE_VERSION",
     "Ar2Result",
@@ -19,12 +20,15 @@ __all__ = [
     "RunResult",
     "StepResult",
     "StreamMonitor",
+    "TlogDecoded",
     "__version__",
+    "decode_tlog",
     "ews",
     "rolling_ac1",
     "rolling_ar2",
     "rolling_detrend",
     "rotor_speed_differences",
+    "tlog_messages",
     "wasserstein_distance",
 ]
 
@@ -283,3 +287,51 @@ def rolling_ar2(
     trend: str = "constant",
     min_rms_fraction: float = 0.0,
 ) -> Ar2Result: ...
+
+# tlog decoder (crates/cbefore-py/src/mavlink.rs)
+
+@final
+class TlogDecoded:
+    def counters(self) -> dict[str, int | None]: ...
+    def columns(self, name: str) -> dict[str, npt.NDArray[Any]]: ...
+    def count(self, name: str) -> int: ...
+    def rotor_speeds(
+        self, sysid: int, n_motors: int | None = None, *, max_clock_age_s: float = 0.05
+    ) -> dict[str, Any]: ...
+
+def decode_tlog(data: bytes, messages: list[str] | None = None) -> TlogDecoded: ...
+def tlog_messages() -> list[dict[str, Any]]: ...
+
+_Vector: TypeAlias = tuple[float, _F64] | None
+
+@final
+class EscAssembler:
+    def __init__(self, n_motors: int | None = None, *, max_clock_age_s: float = 0.05) -> None: ...
+    def esc_status(
+        self, index: int, time_usec: int, rpm: tuple[float, float, float, float] | list[float],
+        recv_s: float,
+    ) -> _Vector: ...
+    def esc_telemetry(
+        self, first: int, rpm: tuple[float, float, float, float] | list[float], recv_s: float
+    ) -> _Vector: ...
+    def attitude(self, time_boot_ms: int, recv_s: float) -> float: ...
+    @property
+    def n_motors(self) -> int | None: ...
+    @property
+    def max_clock_age_s(self) -> float: ...
+    @property
+    def groups(self) -> list[int] | None: ...
+    @property
+    def source(self) -> str | None: ...
+    @property
+    def emitted(self) -> int: ...
+    @property
+    def incomplete(self) -> int: ...
+    @property
+    def receive_time_rows(self) -> int: ...
+    @property
+    def extrapolated_rows(self) -> int: ...
+    @property
+    def usec_clock_resets(self) -> int: ...
+    @property
+    def boot_clock_resets(self) -> int: ...

@@ -199,9 +199,23 @@ impl EscAssembler {
     /// when None the groups are learned from the first cycle. `max_clock_age_s`: how old an
     /// ATTITUDE may be to serve as the clock of an ESC_TELEMETRY.
     pub fn new(n_motors: Option<usize>, max_clock_age_s: f64) -> Result<Self, AssemblerError> {
+        Self::with_count(
+            n_motors.map(|n| i64::try_from(n).unwrap_or(i64::MAX)),
+            max_clock_age_s,
+        )
+    }
+
+    /// [`EscAssembler::new`] with a signed motor count (as it comes from Python).
+    pub fn with_count(n_motors: Option<i64>, max_clock_age_s: f64) -> Result<Self, AssemblerError> {
+        let n_motors = match n_motors {
+            Some(n) => Some(usize::try_from(n).map_err(|_| AssemblerError::MotorCount(n))?),
+            None => None,
+        };
         if let Some(n) = n_motors {
             if !(1..=MAX_MOTORS).contains(&n) {
-                return Err(AssemblerError::MotorCount(n));
+                return Err(AssemblerError::MotorCount(
+                    i64::try_from(n).unwrap_or(i64::MAX),
+                ));
             }
         }
         if !(max_clock_age_s.is_finite() && max_clock_age_s >= 0.0) {

@@ -44,7 +44,7 @@ pub enum DecodeError {
 pub enum AssemblerError {
     /// The motor count is outside 1..=64.
     #[error("n_motors must be 1..64, got {0}")]
-    MotorCount(usize),
+    MotorCount(i64),
     /// The clock age limit is not a finite non-negative number of seconds.
     #[error("max_clock_age_s must be finite and >= 0, got {0}")]
     ClockAge(f64),

@@ -46,10 +46,10 @@ pub fn recv_seconds(time_us: u64) -> f64 {
 pub fn rotor_speeds(
     decoded: &DecodedTlog,
     sysid: u8,
-    n_motors: Option<usize>,
+    n_motors: Option<i64>,
     max_clock_age_s: f64,
 ) -> Result<RotorSpeeds, AssemblerError> {
-    let mut asm = EscAssembler::new(n_motors, max_clock_age_s)?;
+    let mut asm = EscAssembler::with_count(n_motors, max_clock_age_s)?;
     let mut out = RotorSpeeds::default();
     let t = &decoded.tables;
     for &(kind, row) in &decoded.order {

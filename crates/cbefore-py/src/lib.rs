@@ -7,6 +7,7 @@ mod ar2;
 mod convert;
 mod errors;
 mod functions;
+mod mavlink;
 mod monitor;
 mod profile;
 
@@ -28,5 +29,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<monitor::StreamMonitor>()?;
     functions::register(m)?;
     ar2::register(m)?;
+    mavlink::register(m)?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -70,8 +71,13 @@ def _reader(fmt: str) -> Callable[[Path], list[RotorSpeedLog]]:
     raise LogReadError("-", f"unknown format `{fmt}`; known: {', '.join(FORMATS)}")
 
 
-def read_log(path: str | os.PathLike[str], fmt: str | None = None) -> list[RotorSpeedLog]:
+def read_log(
+    path: str | os.PathLike[str], fmt: str | None = None, *, decoder: str | None = None
+) -> list[RotorSpeedLog]:
     """Reads every log in ``path`` (format from ``fmt``, else magic bytes / extension).
+
+    ``decoder`` chooses the tlog decoder (``"rust"``, the default, or ``"pymavlink"``; see
+    :func:`cbefore.sources.mavlink.read_tlog`); only tlogs accept it.
 
     Raises :class:`LogReadError` (file + problem) for anything that cannot be read; never
     another exception type for bad input.
@@ -86,6 +92,16 @@ def read_log(path: str | os.PathLike[str], fmt: str | None = None) -> list[Rotor
     elif fmt not in FORMATS:
         raise LogReadError(p, f"unknown format `{fmt}`; known: {', '.join(FORMATS)}")
     reader = _reader(fmt)
+    if decoder is not None:
+        if fmt != "tlog":
+            raise LogReadError(p, f"decoder= applies to tlogs only, this is a {fmt} file")
+        from cbefore.sources.mavlink import DECODERS, read_tlog
+
+        if decoder not in DECODERS:
+            raise LogReadError(p, f"unknown tlog decoder `{decoder}`; known: {', '.join(DECODERS)}")
+        reader = functools.partial(
+            read_tlog, decoder="pymavlink" if decoder == "pymavlink" else "rust"
+        )
     try:
         return reader(p)
     except CbeforeError:
