@@ -5,15 +5,28 @@ HEARTBEAT at 1 Hz) with pymavlink, then times in the same run:
 
 (a) ``mavutil.mavlink_connection(path, dialect="cbefore")`` + bare ``recv_match()`` loop;
 (b) the same with ``recv_match(type=[...])`` for the messages the reader needs;
-(c) ``cbefore.sources.read_log(path)`` (frame walk + ``MAVLink.decode`` of needed ids only);
+(c) ``cbefore.sources.read_log(path)`` (Rust decoder ``cbefore-mavlink``; best of ``--repeat``);
+(c') ``read_log(path, decoder="pymavlink")`` (Python walk + pymavlink ``MAVLink.decode``);
 (d) replay: ``StreamMonitor.push_many`` over the result (cinego preset).
 
-Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500]``.
+``--process FILE`` instead times whole processes, in pairs, ``--repeat`` times each (median
+wall time and peak RSS from ``/usr/bin/time``): ``cbefore replay FILE --preset cinego --layout
+ardupilot-quadx --rate 200 --json`` against a bare pymavlink loop over the same file
+(``mavutil.mavlink_connection(FILE, dialect="ardupilotmega")`` + ``recv_match()`` until None,
+nothing of cbefore imported), and ``python -c "import cbefore.cli"`` (start-up alone).
+
+Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500] [--repeat 5]``,
+``python benches/bench_replay.py --process FILE [--repeat 5]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -62,11 +75,71 @@ def bare_loop(path: Path, types: list[str] | None) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
+BARE_LOOP = """
+import sys, warnings
+from pymavlink import mavutil
+warnings.simplefilter("ignore")
+conn = mavutil.mavlink_connection(sys.argv[1], dialect="ardupilotmega")
+n = 0
+while conn.recv_match() is not None:
+    n += 1
+print(n, "messages")
+"""
+
+
+def timed(cmd: list[str]) -> tuple[float, float]:
+    """Wall time (s) and peak RSS (MiB) of one process, from /usr/bin/time."""
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
+        subprocess.run(
+            ["/usr/bin/time", "-f", "%e %M", "-o", tf.name, *cmd],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            env={**os.environ, "MAVLINK20": "1"},
+        )
+        wall, rss_kb = tf.read().split()[-2:]
+    return float(wall), float(rss_kb) / 1024
+
+
+def processes(path: Path, repeat: int) -> None:
+    cli = shutil.which("cbefore") or "cbefore"
+    runs = {
+        "cbefore replay": [
+            cli,
+            "replay",
+            str(path),
+            "--preset",
+            "cinego",
+            "--layout",
+            "ardupilot-quadx",
+            "--rate",
+            "200",
+            "--json",
+        ],
+        "bare pymavlink loop": [sys.executable, "-c", BARE_LOOP, str(path)],
+        "import cbefore.cli": [sys.executable, "-c", "import cbefore.cli"],
+    }
+    res: dict[str, list[tuple[float, float]]] = {k: [] for k in runs}
+    for _ in range(repeat):  # interleaved pairs: load changes hit both alike
+        for name, cmd in runs.items():
+            res[name].append(timed(cmd))
+    med = {k: (statistics.median(w for w, _ in v), max(r for _, r in v)) for k, v in res.items()}
+    print(f"{path.name}, {repeat} interleaved runs each (median wall, peak RSS):")
+    for name, (wall, rss) in med.items():
+        print(f"  {name:<22} {wall:6.2f} s  {rss:6.0f} MiB")
+    ratio = med["cbefore replay"][0] / med["bare pymavlink loop"][0]
+    print(f"  cbefore replay / bare loop: {ratio:.2f} of its wall time (target <= 0.25)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=500.0)
+    ap.add_argument("--repeat", type=int, default=5, help="runs of the fast paths (best/median)")
+    ap.add_argument("--process", type=Path, metavar="FILE", help="time whole processes on FILE")
     args = ap.parse_args()
+    if args.process is not None:
+        processes(args.process, args.repeat)
+        return
     load_dialect()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.tlog"
@@ -80,12 +153,22 @@ def main() -> None:
         print(f"(a) pymavlink recv_match() loop:        {n_a / s_a:>10,.0f} msg/s  ({s_a:.2f} s)")
         n_b, s_b = bare_loop(path, ["ESC_STATUS", "ATTITUDE", "HEARTBEAT"])
         print(f"(b) pymavlink recv_match(type=[...]):   {n_b / s_b:>10,.0f} msg/s  ({s_b:.2f} s)")
-        t0 = time.perf_counter()
-        lg = read_log(path)[0]
-        s_c = time.perf_counter() - t0
+        s_c = float("inf")
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            lg = read_log(path)[0]
+            s_c = min(s_c, time.perf_counter() - t0)
         print(
-            f"(c) cbefore read_log:                   {total / s_c:>10,.0f} msg/s  ({s_c:.2f} s, "
-            f"{lg.n_samples} rows)  -> {s_a / s_c:.1f}x faster than (a)"
+            f"(c) cbefore read_log (Rust decoder):    {total / s_c:>10,.0f} msg/s  ({s_c:.3f} s, "
+            f"{lg.n_samples} rows)  -> {s_a / s_c:.1f}x faster than (a) (target >= 30x)"
+        )
+        t0 = time.perf_counter()
+        lg_py = read_log(path, decoder="pymavlink")[0]
+        s_p = time.perf_counter() - t0
+        assert lg_py.n_samples == lg.n_samples
+        print(
+            f"(c') read_log(decoder='pymavlink'):     {total / s_p:>10,.0f} msg/s  ({s_p:.2f} s)"
+            f"  -> {s_a / s_p:.1f}x (a)"
         )
         prof = builtin_profile("cinego", layout="px4-quadx")
         t0 = time.perf_counter()

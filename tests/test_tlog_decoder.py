@@ -175,7 +175,9 @@ CLEAN = {
     "esc-telemetry-octo-5-to-8",
     "simulated",
 }
-FILES = [f"gen:{n}" for n in GENERATED] + [f"sitl:{p.name}" for p in SITL_TLOGS]
+FILES = [f"gen:{n}" for n in GENERATED] + [
+    pytest.param(f"sitl:{p.name}", marks=pytest.mark.slow) for p in SITL_TLOGS
+]
 
 
 def _path(key: str, generated: dict[str, Path]) -> Path:
@@ -417,3 +419,4 @@ def test_esc_assembler_wrapper_keeps_the_daemon_interface() -> None:
     assert old.groups == new.groups == [0, 4]
     assert (old.emitted, old.incomplete) == (new.emitted, new.incomplete)
     assert new.usec_clock.resets + new.boot_clock.resets == new.clock_resets == 0
+    assert _core.EscAssembler.default_max_clock_age_s() == new.max_clock_age_s == 0.05

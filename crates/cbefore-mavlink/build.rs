@@ -520,12 +520,24 @@ fn generate(msgs: &[Message]) -> String {
     writeln!(w, "        }}\n    }}").unwrap();
     writeln!(w, "    /// The message in row `row` of one kind's table, if any.\n    pub fn message(&self, kind: MessageKind, row: usize) -> Option<Message> {{\n        match kind {{").unwrap();
     for m in msgs {
-        writeln!(w, "            MessageKind::{0} => self.{1}.fields.row(row).map(Message::{0}),", camel(&m.name), m.name.to_ascii_lowercase()).unwrap();
+        writeln!(
+            w,
+            "            MessageKind::{0} => self.{1}.fields.row(row).map(Message::{0}),",
+            camel(&m.name),
+            m.name.to_ascii_lowercase()
+        )
+        .unwrap();
     }
     writeln!(w, "        }}\n    }}").unwrap();
     writeln!(w, "    /// The header of row `row` of one kind's table, if any.\n    pub fn header(&self, kind: MessageKind, row: usize) -> Option<Header> {{\n        match kind {{").unwrap();
     for m in msgs {
-        writeln!(w, "            MessageKind::{} => self.{}.header.row(row),", camel(&m.name), m.name.to_ascii_lowercase()).unwrap();
+        writeln!(
+            w,
+            "            MessageKind::{} => self.{}.header.row(row),",
+            camel(&m.name),
+            m.name.to_ascii_lowercase()
+        )
+        .unwrap();
     }
     writeln!(w, "        }}\n    }}").unwrap();
     writeln!(w, "    /// Rows of one kind.\n    pub fn len(&self, kind: MessageKind) -> usize {{\n        match kind {{").unwrap();

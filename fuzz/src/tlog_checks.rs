@@ -58,7 +58,11 @@ pub fn tlog_decode(data: &[u8]) -> u64 {
             )
         );
         let stored = d.tables.message(kind, row).unwrap();
-        assert_eq!(stored.to_payload(), msg.to_payload(), "table row != re-decode");
+        assert_eq!(
+            stored.to_payload(),
+            msg.to_payload(),
+            "table row != re-decode"
+        );
         let sig: Option<[u8; 13]> = f.signature().map(|s| s.try_into().unwrap());
         if let Some(bytes) = encode_frame(
             &msg,
@@ -70,7 +74,11 @@ pub fn tlog_decode(data: &[u8]) -> u64 {
         ) {
             let re = Frame::new(&bytes).expect("an encoded frame parses");
             let m2 = re.decode().expect("an encoded frame decodes");
-            assert_eq!(m2.to_payload(), msg.to_payload(), "encode/decode round trip");
+            assert_eq!(
+                m2.to_payload(),
+                msg.to_payload(),
+                "encode/decode round trip"
+            );
         }
     }
     assert!(decoded.next().is_none(), "tables hold more than the frames");

@@ -306,7 +306,9 @@ _Vector: TypeAlias = tuple[float, _F64] | None
 
 @final
 class EscAssembler:
-    def __init__(self, n_motors: int | None = None, *, max_clock_age_s: float = 0.05) -> None: ...
+    def __new__(
+        cls, n_motors: int | None = None, *, max_clock_age_s: float = 0.05
+    ) -> EscAssembler: ...
     def esc_status(
         self, index: int, time_usec: int, rpm: tuple[float, float, float, float] | list[float],
         recv_s: float,
@@ -315,6 +317,8 @@ class EscAssembler:
         self, first: int, rpm: tuple[float, float, float, float] | list[float], recv_s: float
     ) -> _Vector: ...
     def attitude(self, time_boot_ms: int, recv_s: float) -> float: ...
+    @staticmethod
+    def default_max_clock_age_s() -> float: ...
     @property
     def n_motors(self) -> int | None: ...
     @property

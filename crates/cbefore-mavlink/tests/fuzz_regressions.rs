@@ -28,7 +28,10 @@ fn inputs(kind: &str) -> Vec<PathBuf> {
 #[test]
 fn fuzz_regressions_and_seeds_pass() {
     let seeds = inputs("corpus");
-    assert!(!seeds.is_empty(), "no seed corpus in fuzz/corpus/tlog_decode");
+    assert!(
+        !seeds.is_empty(),
+        "no seed corpus in fuzz/corpus/tlog_decode"
+    );
     let mut decoded = 0;
     for p in inputs("regressions").into_iter().chain(seeds) {
         let data = std::fs::read(&p).unwrap();

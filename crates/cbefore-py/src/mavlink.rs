@@ -113,7 +113,7 @@ impl TlogDecoded {
     /// The tlog reader's pass over system `sysid`: its ATTITUDE and ESC messages in file
     /// order through one ESC assembler (GIL released). Returns `t_s`, `recv_s`, `rpm`
     /// (rows, width), `attitude_t_s`, `roll_rad`, `pitch_rad` and the assembler's counters.
-    #[pyo3(signature = (sysid, n_motors=None, *, max_clock_age_s=mav::assemble::DEFAULT_MAX_CLOCK_AGE_S))]
+    #[pyo3(signature = (sysid, n_motors=None, *, max_clock_age_s=0.05))]
     fn rotor_speeds<'py>(
         &self,
         py: Python<'py>,
@@ -184,7 +184,9 @@ fn tlog_messages<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         .collect()
 }
 
-/// The ESC rotor-speed assembler (`cbefore.sources.mavlink.EscAssembler` wraps it).
+/// The ESC rotor-speed assembler (`cbefore.sources.mavlink.EscAssembler` wraps it). The
+/// `max_clock_age_s=0.05` defaults in the signatures are `DEFAULT_MAX_CLOCK_AGE_S` written as a
+/// literal (Python sees a constant expression as `...`); a test checks they agree.
 #[pyclass(module = "cbefore._core", name = "EscAssembler")]
 pub struct EscAssembler {
     inner: mav::EscAssembler,
@@ -200,7 +202,7 @@ fn vector<'py>(
 #[pymethods]
 impl EscAssembler {
     #[new]
-    #[pyo3(signature = (n_motors=None, *, max_clock_age_s=mav::assemble::DEFAULT_MAX_CLOCK_AGE_S))]
+    #[pyo3(signature = (n_motors=None, *, max_clock_age_s=0.05))]
     fn new(n_motors: Option<i64>, max_clock_age_s: f64) -> PyResult<Self> {
         let inner =
             mav::EscAssembler::with_count(n_motors, max_clock_age_s).map_err(value_error)?;
