@@ -9,10 +9,10 @@ import numpy.typing as npt
 __all__ = [
     "AR2_STATUS_NAMES",
     "BUILTIN_LAYOUTS",
-    "EscAssembler",
     "PRESETS",
     "PROFILE_VERSION",
     "Ar2Result",
+    "EscAssembler",
     "Monitor",
     "MotorLayout",
     "Profile",
@@ -310,7 +310,10 @@ class EscAssembler:
         cls, n_motors: int | None = None, *, max_clock_age_s: float = 0.05
     ) -> EscAssembler: ...
     def esc_status(
-        self, index: int, time_usec: int, rpm: tuple[float, float, float, float] | list[float],
+        self,
+        index: int,
+        time_usec: int,
+        rpm: tuple[float, float, float, float] | list[float],
         recv_s: float,
     ) -> _Vector: ...
     def esc_telemetry(

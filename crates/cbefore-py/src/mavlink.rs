@@ -209,6 +209,12 @@ impl EscAssembler {
         Ok(Self { inner })
     }
 
+    /// The crate's default ATTITUDE age limit (seconds).
+    #[staticmethod]
+    fn default_max_clock_age_s() -> f64 {
+        mav::assemble::DEFAULT_MAX_CLOCK_AGE_S
+    }
+
     /// Feeds an ESC_STATUS part; returns `(t_s, rpm)` when it completes a vector.
     fn esc_status<'py>(
         &mut self,
