@@ -13,7 +13,8 @@ HEARTBEAT at 1 Hz) with pymavlink, then times in the same run:
 wall time and peak RSS from ``/usr/bin/time``): ``cbefore replay FILE --preset cinego --layout
 ardupilot-quadx --rate 200 --json`` against a bare pymavlink loop over the same file
 (``mavutil.mavlink_connection(FILE, dialect="ardupilotmega")`` + ``recv_match()`` until None,
-nothing of cbefore imported), and ``python -c "import cbefore.cli"`` (start-up alone).
+nothing of cbefore imported), ``cbefore replay --help`` (start-up: imports and parser) and a
+process that only runs ``read_log(FILE)``.
 
 Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500] [--repeat 5]``,
 ``python benches/bench_replay.py --process FILE [--repeat 5]``.
@@ -87,17 +88,24 @@ print(n, "messages")
 """
 
 
-def timed(cmd: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MiB) of one process, from /usr/bin/time."""
+READ_ONLY = """
+import sys
+from cbefore.sources import read_log
+print(read_log(sys.argv[1])[0].n_samples, "rows")
+"""
+
+
+def timed(cmd: list[str]) -> tuple[float, float, float]:
+    """Wall time (s), CPU time (user + system, s) and peak RSS (MiB) of one process."""
     with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
         subprocess.run(
-            ["/usr/bin/time", "-f", "%e %M", "-o", tf.name, *cmd],
+            ["/usr/bin/time", "-f", "%e %U %S %M", "-o", tf.name, *cmd],
             check=True,
             stdout=subprocess.DEVNULL,
             env={**os.environ, "MAVLINK20": "1"},
         )
-        wall, rss_kb = tf.read().split()[-2:]
-    return float(wall), float(rss_kb) / 1024
+        wall, user, system, rss_kb = tf.read().split()[-4:]
+    return float(wall), float(user) + float(system), float(rss_kb) / 1024
 
 
 def processes(path: Path, repeat: int) -> None:
@@ -116,18 +124,27 @@ def processes(path: Path, repeat: int) -> None:
             "--json",
         ],
         "bare pymavlink loop": [sys.executable, "-c", BARE_LOOP, str(path)],
-        "import cbefore.cli": [sys.executable, "-c", "import cbefore.cli"],
+        "cbefore replay --help": [cli, "replay", "--help"],
+        "read_log only": [sys.executable, "-c", READ_ONLY, str(path)],
     }
-    res: dict[str, list[tuple[float, float]]] = {k: [] for k in runs}
-    for _ in range(repeat):  # interleaved pairs: load changes hit both alike
+    res: dict[str, list[tuple[float, float, float]]] = {k: [] for k in runs}
+    for _ in range(repeat):  # interleaved: load changes hit every process alike
         for name, cmd in runs.items():
             res[name].append(timed(cmd))
-    med = {k: (statistics.median(w for w, _ in v), max(r for _, r in v)) for k, v in res.items()}
-    print(f"{path.name}, {repeat} interleaved runs each (median wall, peak RSS):")
-    for name, (wall, rss) in med.items():
-        print(f"  {name:<22} {wall:6.2f} s  {rss:6.0f} MiB")
-    ratio = med["cbefore replay"][0] / med["bare pymavlink loop"][0]
-    print(f"  cbefore replay / bare loop: {ratio:.2f} of its wall time (target <= 0.25)")
+    med = {
+        k: (
+            statistics.median(w for w, _, _ in v),
+            statistics.median(c for _, c, _ in v),
+            max(r for _, _, r in v),
+        )
+        for k, v in res.items()
+    }
+    print(f"{path.name}, {repeat} interleaved runs each (median wall, median CPU, peak RSS):")
+    for name, (wall, cpu, rss) in med.items():
+        print(f"  {name:<24} {wall:6.2f} s wall  {cpu:6.2f} s CPU  {rss:6.0f} MiB")
+    for i, what in ((0, "wall"), (1, "CPU")):
+        ratio = med["cbefore replay"][i] / med["bare pymavlink loop"][i]
+        print(f"  cbefore replay / bare loop: {ratio:.2f} of its {what} time (target <= 0.25)")
 
 
 def main() -> None:
@@ -153,14 +170,16 @@ def main() -> None:
         print(f"(a) pymavlink recv_match() loop:        {n_a / s_a:>10,.0f} msg/s  ({s_a:.2f} s)")
         n_b, s_b = bare_loop(path, ["ESC_STATUS", "ATTITUDE", "HEARTBEAT"])
         print(f"(b) pymavlink recv_match(type=[...]):   {n_b / s_b:>10,.0f} msg/s  ({s_b:.2f} s)")
-        s_c = float("inf")
+        runs = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
             lg = read_log(path)[0]
-            s_c = min(s_c, time.perf_counter() - t0)
+            runs.append(time.perf_counter() - t0)
+        s_c = statistics.median(runs)
         print(
-            f"(c) cbefore read_log (Rust decoder):    {total / s_c:>10,.0f} msg/s  ({s_c:.3f} s, "
-            f"{lg.n_samples} rows)  -> {s_a / s_c:.1f}x faster than (a) (target >= 30x)"
+            f"(c) cbefore read_log (Rust decoder):    {total / s_c:>10,.0f} msg/s  ({s_c:.3f} s "
+            f"median of {len(runs)}, first {runs[0]:.3f} s, {lg.n_samples} rows)  -> "
+            f"{s_a / s_c:.1f}x faster than (a) (target >= 30x)"
         )
         t0 = time.perf_counter()
         lg_py = read_log(path, decoder="pymavlink")[0]
