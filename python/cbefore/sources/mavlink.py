@@ -39,6 +39,7 @@ from cbefore.sources.base import RotorSpeedLog, check_rows
 __all__ = [
     "DECODERS",
     "DIALECT_NAME",
+    "TLOG_MESSAGES",
     "EscAssembler",
     "TlogWriter",
     "cache_dir",
