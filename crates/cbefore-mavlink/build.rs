@@ -585,6 +585,7 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-changed=src/crc.rs");
     msgs.sort_by_key(|m| m.id);
+    assert!(msgs.len() <= 64, "KindSet is a 64-bit mask");
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("messages.rs");
     std::fs::write(&out, generate(&msgs)).unwrap();
 }
