@@ -223,9 +223,8 @@ def _assert_same_log(a: RotorSpeedLog, b: RotorSpeedLog) -> None:
 def test_message_layouts_and_crc_extra_match_pymavlink() -> None:
     mod = load_dialect()
     infos = _core.tlog_messages()
-    assert [m["name"] for m in infos] == sorted(
-        TLOG_MESSAGES, key=lambda n: infos[[i["name"] for i in infos].index(n)]["id"]
-    )
+    assert sorted(m["name"] for m in infos) == sorted(TLOG_MESSAGES)
+    assert [m["id"] for m in infos] == sorted(m["id"] for m in infos)
     for m in infos:
         cls = mod.mavlink_map[m["id"]]
         assert cls.msgname == m["name"]
