@@ -1,4 +1,4 @@
-"""The tlog reader as it was before the Rust decoder (main at 01f1bd3), kept verbatim.
+"""The tlog reader as it was before the Rust decoder (main at 5dd4b4d), kept verbatim.
 
 The reference of tests/test_tlog_decoder.py: the pure-Python frame walk, pymavlink decoding and
 ESC assembler that ``cbefore.sources.mavlink.read_tlog`` replaced; both of its decoders must
@@ -20,55 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from cbefore import mavlink_ids as mav
 from cbefore.errors import LogReadError
 from cbefore.sources._dialect import load_dialect
 from cbefore.sources.base import FloatArray, RotorSpeedLog, check_rows
 
 __all__ = ["EscAssembler", "SenderClock", "iter_tlog_frames", "read_tlog"]
-
-MSG_HEARTBEAT = 0
-MSG_ATTITUDE = 30
-MSG_ESC_STATUS = 291
-MSG_ESC_TELEMETRY = {11030: 0, 11031: 4, 11032: 8}  # msg id -> first ESC index
-
-#: Multirotor MAV_TYPE -> motor count.
-MULTIROTOR_MOTORS: dict[int, int] = {2: 4, 13: 6, 14: 8, 15: 3, 29: 12, 35: 10}
-#: MAV_TYPEs of components that are not the vehicle (their heartbeats are ignored).
-_NON_VEHICLE_TYPES = {6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 43}
-_MAV_AUTOPILOT_INVALID = 8
-_MAV_MODE_FLAG_SAFETY_ARMED = 128
-_MAV_TYPE_NAMES = {
-    0: "GENERIC",
-    1: "FIXED_WING",
-    2: "QUADROTOR",
-    3: "COAXIAL",
-    4: "HELICOPTER",
-    5: "ANTENNA_TRACKER",
-    7: "AIRSHIP",
-    8: "FREE_BALLOON",
-    9: "ROCKET",
-    10: "GROUND_ROVER",
-    11: "SURFACE_BOAT",
-    12: "SUBMARINE",
-    13: "HEXAROTOR",
-    14: "OCTOROTOR",
-    15: "TRICOPTER",
-    16: "FLAPPING_WING",
-    17: "KITE",
-    19: "VTOL_TAILSITTER_DUOROTOR",
-    20: "VTOL_TAILSITTER_QUADROTOR",
-    21: "VTOL_TILTROTOR",
-    22: "VTOL_FIXEDROTOR",
-    23: "VTOL_TAILSITTER",
-    24: "VTOL_TILTWING",
-    25: "VTOL_RESERVED5",
-    28: "PARAFOIL",
-    29: "DODECAROTOR",
-    35: "DECAROTOR",
-}
-_AUTOPILOT_NAMES = {3: "ardupilotmega", 12: "px4", 0: "generic"}
-
-_WANTED = frozenset({MSG_HEARTBEAT, MSG_ATTITUDE, MSG_ESC_STATUS, *MSG_ESC_TELEMETRY})
 
 
 class SenderClock:
@@ -187,7 +144,7 @@ class EscAssembler:
     def feed(self, msg: Any, recv_s: float) -> tuple[float, FloatArray] | None:
         """Feeds one decoded message; returns a completed ``(t_s, rpm)`` or None."""
         mid = msg.get_msgId()
-        if mid == MSG_ESC_STATUS:
+        if mid == mav.MAVLINK_MSG_ID_ESC_STATUS:
             tu = int(msg.time_usec)
             if tu > 0:
                 t = self.usec_clock.map(tu * 1e-6, recv_s)
@@ -195,11 +152,11 @@ class EscAssembler:
                 t = recv_s
                 self.receive_time_rows += 1
             return self._add("ESC_STATUS", int(msg.index), list(msg.rpm), t, key=tu or recv_s)
-        first = MSG_ESC_TELEMETRY.get(mid)
+        first = mav.ESC_TELEMETRY_FIRST_INDEX.get(mid)
         if first is not None:
             t = self._esc_telemetry_time(recv_s)
             return self._add("ESC_TELEMETRY", first, list(msg.rpm), t, key=None)
-        if mid == MSG_ATTITUDE and getattr(msg, "time_boot_ms", 0):
+        if mid == mav.MAVLINK_MSG_ID_ATTITUDE and getattr(msg, "time_boot_ms", 0):
             self.sender_time_boot(msg, recv_s)
         return None
 
@@ -306,9 +263,14 @@ def _vehicle_from_heartbeats(path: Path, hbs: list[tuple[float, Any]]) -> tuple[
     if not types:
         return None, "unknown"
     mtype = max(set(types), key=types.count)
-    ap = _AUTOPILOT_NAMES.get(int(hbs[0][1].autopilot), f"autopilot#{int(hbs[0][1].autopilot)}")
-    if mtype != 0 and mtype not in MULTIROTOR_MOTORS:
-        name = _MAV_TYPE_NAMES.get(mtype, f"#{mtype}")
+    autopilots = {
+        mav.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilotmega",
+        mav.MAV_AUTOPILOT_PX4: "px4",
+        mav.MAV_AUTOPILOT_GENERIC: "generic",
+    }
+    ap = autopilots.get(int(hbs[0][1].autopilot), f"autopilot#{int(hbs[0][1].autopilot)}")
+    if mtype != mav.MAV_TYPE_GENERIC and mtype not in mav.MULTIROTOR_MOTORS:
+        name = mav.enum_name("MAV_TYPE", mtype) or f"#{mtype}"
         raise LogReadError(
             path,
             f"vehicle is MAV_TYPE_{name} ({mtype}), not a multirotor; cbefore monitors "
@@ -327,8 +289,14 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
     if not data:
         raise LogReadError(p, "empty file")
     mod = load_dialect()
-    mav = mod.MAVLink(None)
-    mav.robust_parsing = True
+    parser = mod.MAVLink(None)
+    parser.robust_parsing = True
+    wanted = {
+        mav.MAVLINK_MSG_ID_HEARTBEAT,
+        mav.MAVLINK_MSG_ID_ATTITUDE,
+        mav.MAVLINK_MSG_ID_ESC_STATUS,
+        *mav.ESC_TELEMETRY_FIRST_INDEX,
+    }
     stats: dict[str, int] = {}
     decoded: list[tuple[float, Any]] = []
     bad_crc = 0
@@ -338,10 +306,10 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         for recv, _mid, frame in iter_tlog_frames(data, None, stats):
             if first_recv is None:
                 first_recv = recv
-            if _mid not in _WANTED:
+            if _mid not in wanted:
                 continue
             try:
-                msg = mav.decode(bytearray(frame))
+                msg = parser.decode(bytearray(frame))
             except Exception:  # pymavlink raises MAVError / struct.error on corrupt frames
                 bad_crc += 1
                 continue
@@ -352,7 +320,8 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         (
             m.get_srcSystem()
             for _, m in decoded
-            if m.get_msgId() == MSG_ESC_STATUS or m.get_msgId() in MSG_ESC_TELEMETRY
+            if m.get_msgId() == mav.MAVLINK_MSG_ID_ESC_STATUS
+            or m.get_msgId() in mav.ESC_TELEMETRY_FIRST_INDEX
         ),
         None,
     )
@@ -366,13 +335,13 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
     hbs = [
         (t, m)
         for t, m in decoded
-        if m.get_msgId() == MSG_HEARTBEAT
+        if m.get_msgId() == mav.MAVLINK_MSG_ID_HEARTBEAT
         and m.get_srcSystem() == esc_sys
-        and int(m.autopilot) != _MAV_AUTOPILOT_INVALID
-        and int(m.type) not in _NON_VEHICLE_TYPES
+        and int(m.autopilot) != mav.MAV_AUTOPILOT_INVALID
+        and int(m.type) not in mav.NON_VEHICLE_TYPES
     ]
     mtype, autopilot = _vehicle_from_heartbeats(p, hbs)
-    n_motors = MULTIROTOR_MOTORS.get(mtype) if mtype is not None else None
+    n_motors = mav.MULTIROTOR_MOTORS.get(mtype) if mtype is not None else None
     asm = EscAssembler(n_motors)
     ts: list[float] = []
     tlog: list[float] = []
@@ -384,7 +353,7 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         if m.get_srcSystem() != esc_sys:
             continue
         mid = m.get_msgId()
-        if mid == MSG_ATTITUDE:
+        if mid == mav.MAVLINK_MSG_ID_ATTITUDE:
             att_t.append(asm.sender_time_boot(m, recv) if m.time_boot_ms else recv)
             att_r.append(math.degrees(m.roll))
             att_p.append(math.degrees(m.pitch))
@@ -424,7 +393,8 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         armed = (
             hb_t,
             np.asarray(
-                [bool(int(m.base_mode) & _MAV_MODE_FLAG_SAFETY_ARMED) for _, m in hbs], dtype=bool
+                [bool(int(m.base_mode) & mav.MAV_MODE_FLAG_SAFETY_ARMED) for _, m in hbs],
+                dtype=bool,
             ),
         )
     motor_order = {"ardupilotmega": "ardupilot", "px4": "px4"}.get(autopilot, "unknown")
@@ -432,7 +402,9 @@ def read_tlog(path: str | os.PathLike[str]) -> list[RotorSpeedLog]:
         motor_order = "ardupilot" if asm.source == "ESC_TELEMETRY" else "px4"
     meta: dict[str, Any] = {
         "firmware": autopilot,
-        "vehicle_type": _MAV_TYPE_NAMES.get(mtype, str(mtype)) if mtype is not None else None,
+        "vehicle_type": (mav.enum_name("MAV_TYPE", mtype) or str(mtype))
+        if mtype is not None
+        else None,
         "system_id": esc_sys,
         "rpm_message": asm.source,
         "time_source": (

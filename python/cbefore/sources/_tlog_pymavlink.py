@@ -19,8 +19,8 @@ import numpy as np
 import numpy.typing as npt
 
 from cbefore import _core
-from cbefore.sources._dialect import load_dialect
 from cbefore import mavlink_ids as mav
+from cbefore.sources._dialect import load_dialect
 from cbefore.sources._esc import EscAssembler
 
 __all__ = ["PymavlinkDecoded", "iter_tlog_frames", "walk_tlog"]
