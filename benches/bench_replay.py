@@ -5,15 +5,29 @@ HEARTBEAT at 1 Hz) with pymavlink, then times in the same run:
 
 (a) ``mavutil.mavlink_connection(path, dialect="cbefore")`` + bare ``recv_match()`` loop;
 (b) the same with ``recv_match(type=[...])`` for the messages the reader needs;
-(c) ``cbefore.sources.read_log(path)`` (frame walk + ``MAVLink.decode`` of needed ids only);
+(c) ``cbefore.sources.read_log(path)`` (Rust decoder ``cbefore-mavlink``; best of ``--repeat``);
+(c') ``read_log(path, decoder="pymavlink")`` (Python walk + pymavlink ``MAVLink.decode``);
 (d) replay: ``StreamMonitor.push_many`` over the result (cinego preset).
 
-Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500]``.
+``--process FILE`` instead times whole processes, in pairs, ``--repeat`` times each (median
+wall time and peak RSS from ``/usr/bin/time``): ``cbefore replay FILE --preset cinego --layout
+ardupilot-quadx --rate 200 --json`` against a bare pymavlink loop over the same file
+(``mavutil.mavlink_connection(FILE, dialect="ardupilotmega")`` + ``recv_match()`` until None,
+nothing of cbefore imported), ``cbefore replay --help`` (start-up: imports and parser) and a
+process that only runs ``read_log(FILE)``.
+
+Usage: ``python benches/bench_replay.py [--minutes 10] [--rate 500] [--repeat 5]``,
+``python benches/bench_replay.py --process FILE [--repeat 5]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -62,11 +76,87 @@ def bare_loop(path: Path, types: list[str] | None) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
+BARE_LOOP = """
+import sys, warnings
+from pymavlink import mavutil
+warnings.simplefilter("ignore")
+conn = mavutil.mavlink_connection(sys.argv[1], dialect="ardupilotmega")
+n = 0
+while conn.recv_match() is not None:
+    n += 1
+print(n, "messages")
+"""
+
+
+READ_ONLY = """
+import sys
+from cbefore.sources import read_log
+print(read_log(sys.argv[1])[0].n_samples, "rows")
+"""
+
+
+def timed(cmd: list[str]) -> tuple[float, float, float]:
+    """Wall time (s), CPU time (user + system, s) and peak RSS (MiB) of one process."""
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
+        subprocess.run(
+            ["/usr/bin/time", "-f", "%e %U %S %M", "-o", tf.name, *cmd],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            env={**os.environ, "MAVLINK20": "1"},
+        )
+        wall, user, system, rss_kb = tf.read().split()[-4:]
+    return float(wall), float(user) + float(system), float(rss_kb) / 1024
+
+
+def processes(path: Path, repeat: int) -> None:
+    cli = shutil.which("cbefore") or "cbefore"
+    runs = {
+        "cbefore replay": [
+            cli,
+            "replay",
+            str(path),
+            "--preset",
+            "cinego",
+            "--layout",
+            "ardupilot-quadx",
+            "--rate",
+            "200",
+            "--json",
+        ],
+        "bare pymavlink loop": [sys.executable, "-c", BARE_LOOP, str(path)],
+        "cbefore replay --help": [cli, "replay", "--help"],
+        "read_log only": [sys.executable, "-c", READ_ONLY, str(path)],
+    }
+    res: dict[str, list[tuple[float, float, float]]] = {k: [] for k in runs}
+    for _ in range(repeat):  # interleaved: load changes hit every process alike
+        for name, cmd in runs.items():
+            res[name].append(timed(cmd))
+    med = {
+        k: (
+            statistics.median(w for w, _, _ in v),
+            statistics.median(c for _, c, _ in v),
+            max(r for _, _, r in v),
+        )
+        for k, v in res.items()
+    }
+    print(f"{path.name}, {repeat} interleaved runs each (median wall, median CPU, peak RSS):")
+    for name, (wall, cpu, rss) in med.items():
+        print(f"  {name:<24} {wall:6.2f} s wall  {cpu:6.2f} s CPU  {rss:6.0f} MiB")
+    for i, what in ((0, "wall"), (1, "CPU")):
+        ratio = med["cbefore replay"][i] / med["bare pymavlink loop"][i]
+        print(f"  cbefore replay / bare loop: {ratio:.2f} of its {what} time (target <= 0.25)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=500.0)
+    ap.add_argument("--repeat", type=int, default=5, help="runs of the fast paths (best/median)")
+    ap.add_argument("--process", type=Path, metavar="FILE", help="time whole processes on FILE")
     args = ap.parse_args()
+    if args.process is not None:
+        processes(args.process, args.repeat)
+        return
     load_dialect()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.tlog"
@@ -80,12 +170,24 @@ def main() -> None:
         print(f"(a) pymavlink recv_match() loop:        {n_a / s_a:>10,.0f} msg/s  ({s_a:.2f} s)")
         n_b, s_b = bare_loop(path, ["ESC_STATUS", "ATTITUDE", "HEARTBEAT"])
         print(f"(b) pymavlink recv_match(type=[...]):   {n_b / s_b:>10,.0f} msg/s  ({s_b:.2f} s)")
-        t0 = time.perf_counter()
-        lg = read_log(path)[0]
-        s_c = time.perf_counter() - t0
+        runs = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            lg = read_log(path)[0]
+            runs.append(time.perf_counter() - t0)
+        s_c = statistics.median(runs)
         print(
-            f"(c) cbefore read_log:                   {total / s_c:>10,.0f} msg/s  ({s_c:.2f} s, "
-            f"{lg.n_samples} rows)  -> {s_a / s_c:.1f}x faster than (a)"
+            f"(c) cbefore read_log (Rust decoder):    {total / s_c:>10,.0f} msg/s  ({s_c:.3f} s "
+            f"median of {len(runs)}, first {runs[0]:.3f} s, {lg.n_samples} rows)  -> "
+            f"{s_a / s_c:.1f}x faster than (a) (target >= 30x)"
+        )
+        t0 = time.perf_counter()
+        lg_py = read_log(path, decoder="pymavlink")[0]
+        s_p = time.perf_counter() - t0
+        assert lg_py.n_samples == lg.n_samples
+        print(
+            f"(c') read_log(decoder='pymavlink'):     {total / s_p:>10,.0f} msg/s  ({s_p:.2f} s)"
+            f"  -> {s_a / s_p:.1f}x (a)"
         )
         prof = builtin_profile("cinego", layout="px4-quadx")
         t0 = time.perf_counter()
