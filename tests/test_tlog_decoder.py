@@ -5,7 +5,7 @@ signed frames, garbage and bad-CRC frames between records, a truncated last fram
 trimmed-zero payloads, ESC_TELEMETRY_5_TO_8 on an octocopter, unknown message ids, and the
 simulator's own tlog) are decoded both ways and compared field by field, with timestamps and
 counters; the readers' logs are compared with each other and with the reader as it was before
-the Rust decoder (``tests/tlog_reference.py``); clean files are also compared with pymavlink's
+the Rust decoder (``tests/support/tlog_reference.py``); clean files are also compared with pymavlink's
 own ``mavutil`` tlog reader (an independent frame walk).
 """
 
@@ -21,13 +21,13 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-import tlog_reference
 from cbefore import _core
 from cbefore.cli import main as cli_main
 from cbefore.errors import LogReadError
 from cbefore.sources import RotorSpeedLog, read_log
 from cbefore.sources._tlog_pymavlink import PymavlinkDecoded, walk_tlog
 from cbefore.sources.mavlink import TLOG_MESSAGES, EscAssembler, load_dialect, read_tlog
+from support import tlog_reference
 
 SITL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sitl"
 SITL_TLOGS = sorted(SITL.glob("*.tlog")) if SITL.is_dir() else []

@@ -8,7 +8,9 @@
 * :mod:`support.tcp_bridge`: a router-style bridge connecting to two TCP ends;
 * :mod:`support.core_messages`: real pymavlink messages to drive the daemon core in-process;
 * :mod:`support.flights`: the calibrated test profile and the flights the daemon tests stream;
-* :mod:`support.plain_chain`: an independent per-sample numpy/scipy C-BeFore chain.
+* :mod:`support.plain_chain`: an independent per-sample numpy/scipy C-BeFore chain;
+* :mod:`support.tlog_reference`: the pure-pymavlink tlog reader as it was before the Rust decoder,
+  frozen as a reference for it.
 
 The test modules import them as ``support.<module>`` (pytest puts ``tests/`` on ``sys.path``;
 benches insert it themselves).
