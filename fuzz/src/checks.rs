@@ -27,9 +27,9 @@
 )] // a harness: failing loudly is the point
 
 use cbefore_core::{
-    ActivityGateConfig, Axis, EwsSpec, Monitor, MonitorConfig, MonitorState, MotorLayout, Profile,
-    PushOutcome, Reference, ResampleMethod, ResamplerConfig, SignalReferences, StepOutput,
-    StreamMonitor,
+    ActivityGateConfig, Axis, EwsSpec, InputEvent, Monitor, MonitorConfig, MonitorState,
+    MotorLayout, Profile, PushOutcome, Reason, Reference, ResampleMethod, ResamplerConfig,
+    SignalReferences, StepOutput, StreamMonitor,
 };
 
 /// Counts allocations made so far (the caller's counting global allocator).
@@ -278,6 +278,45 @@ impl OutputChecker {
         assert_eq!(o.detrended.len(), k, "detrended length");
         assert_eq!(o.ews.len(), k, "ews length");
         assert_eq!(o.posterior.len(), k * d, "posterior length");
+        assert_eq!(o.prior.len(), k * d, "prior length");
+        for (&pr, &po) in o.prior.iter().zip(&o.posterior) {
+            assert_eq!(
+                pr.is_nan(),
+                po.is_nan(),
+                "a prior exactly where a posterior is"
+            );
+            assert!(
+                pr.is_nan() || (0.0..=1.0).contains(&pr),
+                "prior {pr} out of [0, 1]"
+            );
+        }
+        let allowed: &[Reason] = match o.state {
+            MonitorState::Nominal | MonitorState::Forecast | MonitorState::Loc => &[Reason::None],
+            MonitorState::Inactive => &[
+                Reason::Disarmed,
+                Reason::Idle,
+                Reason::Settling,
+                Reason::NoData,
+            ],
+            MonitorState::WarmingUp => &[
+                Reason::Filling,
+                Reason::FlatSignal,
+                Reason::RotorsStopped,
+                Reason::NonFiniteInput,
+            ],
+            MonitorState::Degraded => &[
+                Reason::NonFiniteInput,
+                Reason::FlatSignal,
+                Reason::DetectorLost,
+                Reason::RotorsStopped,
+            ],
+        };
+        assert!(
+            allowed.contains(&o.reason),
+            "reason {:?} in state {:?}",
+            o.reason,
+            o.state
+        );
         assert_eq!(o.window_probability.len(), d, "window_probability length");
         assert_eq!(o.new_detection.len(), d, "new_detection length");
         assert_eq!(o.active.len(), d, "active length");
@@ -544,8 +583,8 @@ pub fn stream_push(data: &[u8], allocs: AllocCount) -> u64 {
             } else {
                 None
             };
-            let was_slow = s.health() == cbefore_core::InputHealth::TooSlow;
             let row = &speeds[..count.min(8)];
+            let unusable = row.iter().any(|v| !v.is_finite() || *v < 0.0);
             let mut emitted = 0u64;
             let before = allocs();
             let res = s.push(t, row, armed, |tg, o| {
@@ -563,18 +602,39 @@ pub fn stream_push(data: &[u8], allocs: AllocCount) -> u64 {
                     assert!(!expect_err, "push accepted a bad row (len {count}, t {t})");
                     assert_eq!(after, before, "push allocated {} times", after - before);
                     assert!(emitted <= max_per_push, "{emitted} outputs from one push");
+                    assert_eq!(
+                        outcome == PushOutcome::Invalid,
+                        unusable,
+                        "a row is dropped exactly when a speed is non-finite or negative"
+                    );
+                    // The stream restarts the windows on a gap and on entering a refused state.
+                    if s.events().iter().any(|e| {
+                        matches!(
+                            e,
+                            InputEvent::Gap | InputEvent::TooSlow | InputEvent::InvalidInput
+                        )
+                    }) {
+                        chk.restarted();
+                    }
                     match outcome {
-                        PushOutcome::Gap => chk.restarted(),
-                        PushOutcome::TooSlow => {
-                            assert_eq!(emitted, 0, "too slow, yet emitted");
-                            if !was_slow {
-                                chk.restarted();
-                            }
-                        }
-                        PushOutcome::Duplicate | PushOutcome::OutOfOrder => {
+                        PushOutcome::Gap | PushOutcome::Accepted => {}
+                        PushOutcome::TooSlow => assert_eq!(emitted, 0, "too slow, yet emitted"),
+                        PushOutcome::Duplicate | PushOutcome::OutOfOrder | PushOutcome::Invalid => {
                             assert_eq!(emitted, 0, "dropped sample emitted");
                         }
-                        PushOutcome::Accepted => {}
+                    }
+                    let st = s.status();
+                    let refused = matches!(
+                        s.health(),
+                        cbefore_core::InputHealth::TooSlow
+                            | cbefore_core::InputHealth::InvalidInput
+                    );
+                    if refused {
+                        assert_eq!(
+                            st.state,
+                            MonitorState::Degraded,
+                            "refused input is degraded"
+                        );
                     }
                 }
                 Err(_) => {

@@ -117,21 +117,39 @@ impl Ac1Window {
         if !self.ring.is_full() || self.non_finite > 0 {
             return f64::NAN;
         }
+        let Some((vx, vy)) = self.variances() else {
+            return f64::NAN;
+        };
+        let n = (self.window() - 1) as f64;
+        let s = &self.sums;
+        let r = (n * s.xy - s.x * s.y) / libm::sqrt(vx * vy);
+        r.clamp(-1.0, 1.0)
+    }
+
+    /// The scaled variances `(n Sxx - Sx^2, n Syy - Sy^2)` of the two sides of the pairs of a
+    /// full window, or `None` when either side has zero variance.
+    fn variances(&self) -> Option<(f64, f64)> {
         // Exact zero variance: the newest W_AC-1 values (the `y` side) are identical, or the
         // oldest W_AC-1 (the `x` side) are, i.e. a run of that length ended just before now.
         let side = self.window() - 1;
         if self.run >= side || (self.run == 1 && self.prev_run >= side) {
-            return f64::NAN;
+            return None;
         }
-        let n = (self.window() - 1) as f64;
+        let n = side as f64;
         let s = &self.sums;
         let vx = n * s.xx - s.x * s.x;
         let vy = n * s.yy - s.y * s.y;
         if vx <= ZERO_VARIANCE_REL * n * s.xx || vy <= ZERO_VARIANCE_REL * n * s.yy {
-            return f64::NAN;
+            return None;
         }
-        let r = (n * s.xy - s.x * s.y) / libm::sqrt(vx * vy);
-        r.clamp(-1.0, 1.0)
+        Some((vx, vy))
+    }
+
+    /// True when the window is full of finite values and the AC1 is undefined because the
+    /// signal has zero variance (flat, or quantised to one level, e.g. identical motor
+    /// commands): the "flat signal" reason of a degraded state, not a data fault.
+    pub fn is_flat(&self) -> bool {
+        self.ring.is_full() && self.non_finite == 0 && self.variances().is_none()
     }
 
     fn recompute(&mut self) {
@@ -209,6 +227,28 @@ mod tests {
         }
         let r = w.step(3.0);
         assert!((r - 1.0 / libm::sqrt(84.0 / 9.0)).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn flat_means_full_finite_and_zero_variance() {
+        let mut w = Ac1Window::new(5).unwrap();
+        for i in 0..4 {
+            w.step(0.1);
+            assert!(!w.is_flat(), "not full yet at {i}");
+        }
+        w.step(0.1);
+        assert!(w.is_flat());
+        // one side of the pairs is still constant: [0.1 x4, 0.7] -> x side flat
+        assert!(w.step(0.7).is_nan() && w.is_flat());
+        assert!(!w.step(0.2).is_nan() && !w.is_flat());
+        // a non-finite value makes the AC1 undefined, but not flat
+        assert!(w.step(f64::NAN).is_nan() && !w.is_flat());
+        // quantised: two levels alternating is not flat
+        let mut q = Ac1Window::new(6).unwrap();
+        for i in 0..12 {
+            q.step(if i % 3 == 0 { 18.0 } else { 0.0 });
+        }
+        assert!(!q.is_flat());
     }
 
     #[test]

@@ -16,6 +16,12 @@ use crate::layout::Axis;
 pub const MAX_WINDOW: usize = 100_000;
 /// Largest total detector storage, `K * sum(D)` samples (bounds memory at ~100 MB).
 pub const MAX_DETECTOR_SAMPLES: usize = 2_000_000;
+/// Most early-warning signals a configuration may stack.
+pub const MAX_SIGNALS: usize = 32;
+/// Most detector windows (cascade levels).
+pub const MAX_DETECTOR_WINDOWS: usize = 16;
+/// Default least fraction of finite `E_k` values in a detector window for an output.
+pub const DEFAULT_MIN_VALID_FRACTION: f64 = 0.5;
 
 /// Names accepted by [`MonitorConfig::preset`].
 pub const PRESETS: &[&str] = &["cinego", "datacan75", "damselfly"];
@@ -121,7 +127,7 @@ impl MonitorConfig {
             signals: paper_signals(ma, ac),
             detector_windows: windows,
             threshold,
-            min_valid_fraction: 0.5,
+            min_valid_fraction: DEFAULT_MIN_VALID_FRACTION,
             gate: ActivityGateConfig::default(),
         })
     }
@@ -152,8 +158,12 @@ impl MonitorConfig {
         if !(r.is_finite() && (1.0..=100_000.0).contains(&r)) {
             return Err(invalid("sample_rate_hz", r, "[1, 100000] Hz"));
         }
-        if self.signals.is_empty() || self.signals.len() > 32 {
-            return Err(invalid("signals", self.signals.len(), "1..=32 signals"));
+        if self.signals.is_empty() || self.signals.len() > MAX_SIGNALS {
+            return Err(invalid(
+                "signals",
+                self.signals.len(),
+                &alloc::format!("1..={MAX_SIGNALS} signals"),
+            ));
         }
         for (k, s) in self.signals.iter().enumerate() {
             if s.detrend_window == 0 || s.detrend_window > MAX_WINDOW {
@@ -172,11 +182,11 @@ impl MonitorConfig {
             }
         }
         let w = &self.detector_windows;
-        if w.len() < 2 || w.len() > 16 {
+        if w.len() < 2 || w.len() > MAX_DETECTOR_WINDOWS {
             return Err(invalid(
                 "detector_windows",
                 alloc::format!("{w:?}"),
-                "2..=16 window sizes",
+                &alloc::format!("2..={MAX_DETECTOR_WINDOWS} window sizes"),
             ));
         }
         if w[0] == 0 || w.windows(2).any(|p| p[0] >= p[1]) || w[w.len() - 1] > MAX_WINDOW {

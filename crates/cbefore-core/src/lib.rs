@@ -35,6 +35,7 @@ extern crate alloc;
 
 pub mod ac1;
 pub mod ar2;
+pub mod builder;
 pub mod cascade;
 pub mod config;
 pub mod detector;
@@ -47,19 +48,32 @@ pub mod profile;
 pub mod reference;
 pub mod resample;
 pub mod ring;
+pub mod status;
 pub mod stream;
 
 pub use ac1::{lag1_autocorrelation, Ac1Window};
 pub use ar2::{Ar2Config, Ar2Output, Ar2Status, Ar2Trend, Ar2Window};
+pub use builder::{
+    assumed_loc_reference, ConfigOverrides, ProfileBuilder, ReferenceInput, ReferenceSet,
+    ASSUMED_LOC_RANGE, DEFAULT_MAX_ATOMS,
+};
 pub use cascade::{Cascade, CascadeOutput};
-pub use config::{ActivityGateConfig, EwsSpec, MonitorConfig, PRESETS};
+pub use config::{
+    ActivityGateConfig, EwsSpec, MonitorConfig, DEFAULT_MIN_VALID_FRACTION, MAX_DETECTOR_SAMPLES,
+    MAX_DETECTOR_WINDOWS, MAX_SIGNALS, MAX_WINDOW, PRESETS,
+};
 pub use detector::{posterior, BayesianDetector, DetectorOutput, SortedWindow};
 pub use detrend::MovingAverageDetrend;
 pub use error::{Error, Result};
 pub use gate::{ActivityGate, GateEvent};
 pub use layout::{Axis, AxisSignals, Motor, MotorLayout, Spin, BUILTIN_LAYOUTS};
-pub use monitor::{Monitor, MonitorState, SignalReferences, StepOutput};
-pub use profile::{Profile, PROFILE_FORMAT, PROFILE_VERSION};
+pub use monitor::{Monitor, SignalReferences, StepOutput};
+pub use profile::{Profile, MAX_PROFILE_BYTES, PROFILE_FORMAT, PROFILE_VERSION};
 pub use reference::{wasserstein_1d, Empirical, Reference, W1Table};
-pub use resample::{PushOutcome, ResampleMethod, Resampler, ResamplerConfig, ResamplerStats};
-pub use stream::{InputHealth, StreamMonitor};
+pub use resample::{
+    Arrival, PushOutcome, RateMeter, ResampleMethod, Resampler, ResamplerConfig, ResamplerStats,
+};
+pub use status::{MonitorState, Reason, Status, REASONS, STATES};
+pub use stream::{
+    InputEvent, InputHealth, LogVerdict, StreamMonitor, StreamStats, MAX_TOO_SLOW_FRACTION,
+};

@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::gate::{ActivityGate, GateEvent};
 use crate::layout::MotorLayout;
 use crate::reference::Reference;
+pub use crate::status::{MonitorState, Reason};
 
 /// The LOC and nominal reference distributions of one early-warning signal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,51 +29,6 @@ pub struct SignalReferences {
     pub nominal: Reference,
 }
 
-/// What the monitor says about the current sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[repr(u8)]
-pub enum MonitorState {
-    /// The activity gate says the vehicle is not flying (idle, disarmed, settling).
-    Inactive = 0,
-    /// Active, but the windows are still filling after (re)activation or a restart.
-    WarmingUp = 1,
-    /// All detectors report; no forecast.
-    Nominal = 2,
-    /// A time-to-LOC forecast is issued.
-    Forecast = 3,
-    /// The LOC-sensitive (largest) window detects LOC now.
-    Loc = 4,
-    /// Input unusable at this sample (non-finite speeds) or a detector lost its output.
-    Degraded = 5,
-}
-
-impl MonitorState {
-    /// Lower-case name (`inactive`, `warming_up`, `nominal`, `forecast`, `loc`, `degraded`).
-    pub fn name(self) -> &'static str {
-        match self {
-            MonitorState::Inactive => "inactive",
-            MonitorState::WarmingUp => "warming_up",
-            MonitorState::Nominal => "nominal",
-            MonitorState::Forecast => "forecast",
-            MonitorState::Loc => "loc",
-            MonitorState::Degraded => "degraded",
-        }
-    }
-
-    /// From the `u8` code.
-    pub fn from_code(c: u8) -> Option<Self> {
-        Some(match c {
-            0 => MonitorState::Inactive,
-            1 => MonitorState::WarmingUp,
-            2 => MonitorState::Nominal,
-            3 => MonitorState::Forecast,
-            4 => MonitorState::Loc,
-            5 => MonitorState::Degraded,
-            _ => return None,
-        })
-    }
-}
-
 /// Output of one [`Monitor::step`]. Undefined numbers are NaN (never a made-up 0).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepOutput {
@@ -80,10 +36,15 @@ pub struct StepOutput {
     pub sample: u64,
     /// State.
     pub state: MonitorState,
+    /// Why (see [`Reason`]; `None` exactly for nominal, forecast and loc).
+    pub reason: Reason,
     /// Detrended rotor-speed difference of each signal.
     pub detrended: Vec<f64>,
     /// `E_k` (AC1) of each signal.
     pub ews: Vec<f64>,
+    /// Prior `P(L)` of each detector (median of the window's non-negative `E_k`, eq. 5),
+    /// signal-major like `posterior`; NaN where the detector has no output.
+    pub prior: Vec<f64>,
     /// Posterior `P(L | E_k,D)`, signal-major: index `k * d + w`.
     pub posterior: Vec<f64>,
     /// Aggregate `P(L | E)` per window (eq. 7).
@@ -110,6 +71,8 @@ struct Snapshot {
     aggregates: Vec<Option<f64>>,
     next_sample: u64,
     ready: bool,
+    last_flat: Vec<Option<u64>>,
+    last_non_finite: Option<u64>,
     out: StepOutput,
 }
 
@@ -127,6 +90,10 @@ pub struct Monitor {
     aggregates: Vec<Option<f64>>,
     next_sample: u64,
     ready: bool,
+    /// Per signal: the last sample at which its indicator was undefined because flat.
+    last_flat: Vec<Option<u64>>,
+    /// The last sample with a non-finite rotor speed (since the windows restarted).
+    last_non_finite: Option<u64>,
     out: StepOutput,
 }
 
@@ -174,8 +141,10 @@ impl Monitor {
         let out = StepOutput {
             sample: 0,
             state: MonitorState::Inactive,
+            reason: Reason::NoData,
             detrended: vec![f64::NAN; k],
             ews: vec![f64::NAN; k],
+            prior: vec![f64::NAN; k * d],
             posterior: vec![f64::NAN; k * d],
             window_probability: vec![f64::NAN; d],
             new_detection: vec![false; d],
@@ -195,6 +164,8 @@ impl Monitor {
             aggregates: vec![None; d],
             next_sample: 0,
             ready: false,
+            last_flat: vec![None; k],
+            last_non_finite: None,
             out,
         })
     }
@@ -243,31 +214,43 @@ impl Monitor {
         self.next_sample = self.next_sample.wrapping_add(1);
         self.out.sample = i;
         let finite = speeds.iter().all(|v| v.is_finite());
+        let stopped = speeds.iter().all(|&v| v == 0.0);
         let mean_abs = if finite {
             speeds.iter().map(|v| v.abs()).sum::<f64>() / speeds.len() as f64
         } else {
             f64::NAN
         };
         match self.gate.step(mean_abs, armed) {
-            GateEvent::Inactive | GateEvent::Settling => {
-                self.clear_outputs();
-                self.out.state = MonitorState::Inactive;
-                return Ok(&self.out);
+            GateEvent::Inactive => {
+                let disarmed = self.config.gate.use_armed_flag && armed == Some(false);
+                return Ok(self.inactive(if disarmed {
+                    Reason::Disarmed
+                } else {
+                    Reason::Idle
+                }));
             }
+            GateEvent::Settling => return Ok(self.inactive(Reason::Settling)),
             GateEvent::Activated => self.restart_windows(),
             GateEvent::Active => {}
+        }
+        if !finite {
+            self.last_non_finite = Some(i);
         }
         let d = self.config.detector_windows.len();
         for (k, spec) in self.config.signals.iter().enumerate() {
             let x = spec.signal.pick(&signals);
             let detrended = self.detrend[k].step(x);
             let e = self.ac1[k].step(detrended);
+            if self.ac1[k].is_flat() {
+                self.last_flat[k] = Some(i);
+            }
             self.out.detrended[k] = detrended;
             self.out.ews[k] = e;
             let refs = &self.references[k];
             for w in 0..d {
                 let idx = k * d + w;
                 let o = self.detectors[idx].step(e, &refs.loc, &refs.nominal);
+                self.out.prior[idx] = o.map_or(f64::NAN, |o| o.prior);
                 self.out.posterior[idx] = o.map_or(f64::NAN, |o| o.posterior);
             }
         }
@@ -304,6 +287,7 @@ impl Monitor {
             } else {
                 MonitorState::WarmingUp
             };
+            self.out.reason = self.unmonitored_reason(i, finite, stopped);
             return Ok(&self.out);
         }
         let c = self.cascade.step(i, &self.aggregates);
@@ -312,22 +296,64 @@ impl Monitor {
         self.out.loc_now = c.loc_now;
         self.out.dt_loc_s = c.dt_loc_samples.map(|s| s / self.config.sample_rate_hz);
         // A warning is never masked by a degraded label: LOC and forecast come first.
-        self.out.state = if c.loc_now {
-            MonitorState::Loc
+        (self.out.state, self.out.reason) = if c.loc_now {
+            (MonitorState::Loc, Reason::None)
         } else if c.dt_loc_samples.is_some() {
-            MonitorState::Forecast
+            (MonitorState::Forecast, Reason::None)
         } else if !finite || !all {
-            MonitorState::Degraded
+            let reason = self.unmonitored_reason(i, finite, stopped);
+            (MonitorState::Degraded, reason)
         } else {
-            MonitorState::Nominal
+            (MonitorState::Nominal, Reason::None)
         };
         Ok(&self.out)
+    }
+
+    /// Why sample `i` is warming up or degraded: rotors stopped, a non-finite speed now or in
+    /// a window without output, a flat indicator in such a window, or (otherwise) windows
+    /// still filling (before the first complete output) / a detector that lost its output.
+    fn unmonitored_reason(&self, i: u64, finite: bool, stopped: bool) -> Reason {
+        if stopped {
+            return Reason::RotorsStopped;
+        }
+        if !finite {
+            return Reason::NonFiniteInput;
+        }
+        let within =
+            |last: Option<u64>, d: usize| matches!(last, Some(s) if i.wrapping_sub(s) < d as u64);
+        let d = self.config.detector_windows.len();
+        let mut reason = if self.ready {
+            Reason::DetectorLost
+        } else {
+            Reason::Filling
+        };
+        for (idx, p) in self.out.posterior.iter().enumerate() {
+            if !p.is_nan() {
+                continue;
+            }
+            let win = self.config.detector_windows[idx % d];
+            if within(self.last_non_finite, win) {
+                return Reason::NonFiniteInput;
+            }
+            if within(self.last_flat[idx / d], win) {
+                reason = Reason::FlatSignal;
+            }
+        }
+        reason
+    }
+
+    fn inactive(&mut self, reason: Reason) -> &StepOutput {
+        self.clear_outputs();
+        self.out.state = MonitorState::Inactive;
+        self.out.reason = reason;
+        &self.out
     }
 
     fn clear_outputs(&mut self) {
         let o = &mut self.out;
         o.detrended.iter_mut().for_each(|v| *v = f64::NAN);
         o.ews.iter_mut().for_each(|v| *v = f64::NAN);
+        o.prior.iter_mut().for_each(|v| *v = f64::NAN);
         o.posterior.iter_mut().for_each(|v| *v = f64::NAN);
         o.window_probability.iter_mut().for_each(|v| *v = f64::NAN);
         o.new_detection.iter_mut().for_each(|v| *v = false);
@@ -343,6 +369,8 @@ impl Monitor {
         self.cascade.reset();
         self.aggregates.iter_mut().for_each(|a| *a = None);
         self.ready = false;
+        self.last_flat.iter_mut().for_each(|f| *f = None);
+        self.last_non_finite = None;
     }
 
     /// Restarts every window and the activity gate (e.g. after a telemetry gap): the next
@@ -350,8 +378,7 @@ impl Monitor {
     pub fn restart(&mut self) {
         self.restart_windows();
         self.gate.reset();
-        self.clear_outputs();
-        self.out.state = MonitorState::Inactive;
+        self.inactive(Reason::Settling);
     }
 
     /// Back to the state right after construction.
@@ -359,6 +386,7 @@ impl Monitor {
         self.restart();
         self.next_sample = 0;
         self.out.sample = 0;
+        self.out.reason = Reason::NoData;
     }
 
     /// Serialises the mutable state (windows, cascade, gate, counters) bit-exactly, NaN
@@ -374,6 +402,8 @@ impl Monitor {
             aggregates: self.aggregates.clone(),
             next_sample: self.next_sample,
             ready: self.ready,
+            last_flat: self.last_flat.clone(),
+            last_non_finite: self.last_non_finite,
             out: self.out.clone(),
         };
         postcard::to_allocvec(&snap).map_err(|e| Error::State(alloc::format!("{e}")))
@@ -407,6 +437,7 @@ impl Monitor {
             || snap.ac1.len() != k
             || snap.windows.len() != k * d
             || snap.aggregates.len() != d
+            || snap.last_flat.len() != k
         {
             return bad("number of signals or windows");
         }
@@ -439,6 +470,7 @@ impl Monitor {
         let o = &snap.out;
         if o.detrended.len() != k
             || o.ews.len() != k
+            || o.prior.len() != k * d
             || o.posterior.len() != k * d
             || o.window_probability.len() != d
             || o.new_detection.len() != d
@@ -456,6 +488,8 @@ impl Monitor {
         self.aggregates = snap.aggregates;
         self.next_sample = snap.next_sample;
         self.ready = snap.ready;
+        self.last_flat = snap.last_flat;
+        self.last_non_finite = snap.last_non_finite;
         self.out = snap.out;
         Ok(())
     }

@@ -11,7 +11,9 @@
 //! * A sample whose time equals the previous one is a duplicate, an earlier one is out of order:
 //!   both are dropped and counted.
 //! * A jump longer than `max_gap_s` is a gap: nothing is bridged, the grid restarts at the new
-//!   sample and the caller restarts the monitor's windows.
+//!   sample and the caller restarts the monitor's windows. Two gaps in a row (no normal
+//!   interval between them) at an interval rate below `min_rate_fraction * rate_hz` are a
+//!   stream slower than `1 / max_gap_s` (e.g. 4 Hz telemetry), not an interruption: too slow.
 //! * *Too slow* input is refused, never upsampled: interpolated samples are averages of their
 //!   neighbours and raise AC1, the quantity the detectors watch (at 500 Hz, i.i.d. loss of
 //!   15 % already causes false alarms on the simulator: `benches/loss_tolerance.py`). Two
@@ -181,6 +183,9 @@ pub enum PushOutcome {
     Gap,
     /// Used, but the measured input rate is too low: nothing emitted.
     TooSlow,
+    /// (Stream only) The row's rotor speeds are unusable (non-finite or negative): dropped
+    /// before the resampler and counted ([`crate::StreamMonitor::push`]).
+    Invalid,
 }
 
 /// Counters since construction.
@@ -205,19 +210,32 @@ const RATE_RING: usize = 8192;
 /// Grid times this close after a sample (1 ns) are emitted at that sample.
 pub const GRID_TOLERANCE_S: f64 = 1e-9;
 
-/// The resampler's state. Values per sample: `channels`. Not serialisable on purpose: its
-/// fields are consistent by construction only (a deserialised one would skip validation).
+/// How one arrival time relates to the previous one ([`RateMeter::arrive`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arrival {
+    /// The first time since construction or reset.
+    First,
+    /// Later than the previous time by at most `max_gap_s`.
+    Next,
+    /// Later by more than `max_gap_s`: the rate estimates restarted.
+    Gap,
+    /// Equal to the previous time: ignored.
+    Duplicate,
+    /// Earlier than the previous time: ignored.
+    OutOfOrder,
+}
+
+/// The timing half of the resampler: arrival times, gaps, and the too-slow rule with its
+/// hysteresis (module doc). The [`Resampler`] runs one over the samples it uses; the
+/// [`crate::StreamMonitor`] runs a second over every row that arrives, to tell a slow stream
+/// from a fast one whose rows are unusable.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Resampler {
+pub struct RateMeter {
     config: ResamplerConfig,
-    channels: usize,
     last_t: Option<f64>,
-    last_v: Vec<f64>,
-    origin_t: f64,
-    next_k: u64,
-    /// Arrival times of accepted samples since the last (re)start, a ring indexed by absolute
-    /// sample number modulo its length: `[long_start, rec_end)` lies within `rate_window_s`
-    /// of the newest, `[drop_start, rec_end)` within `drop_window_s`.
+    /// Arrival times since the last (re)start, a ring indexed by absolute sample number
+    /// modulo its length: `[long_start, rec_end)` lies within `rate_window_s` of the newest,
+    /// `[drop_start, rec_end)` within `drop_window_s`.
     times: Vec<f64>,
     rec_end: u64,
     long_start: u64,
@@ -228,24 +246,17 @@ pub struct Resampler {
     /// The limiting rate when the too-slow state was entered (reported while the estimates
     /// are unknown, e.g. right after a gap).
     tripped_hz: Option<f64>,
-    scratch: Vec<f64>,
-    stats: ResamplerStats,
+    /// The latest arrival came after a gap (no normal interval since).
+    after_gap: bool,
 }
 
-impl Resampler {
-    /// Resampler for `channels` values per sample.
-    pub fn new(config: ResamplerConfig, channels: usize) -> Result<Self> {
+impl RateMeter {
+    /// A meter for a validated `config`; allocates its ring once.
+    pub fn new(config: ResamplerConfig) -> Result<Self> {
         config.validate()?;
-        if channels == 0 {
-            return Err(invalid("resampler.channels", channels, ">= 1"));
-        }
         Ok(Self {
             config,
-            channels,
             last_t: None,
-            last_v: vec![0.0; channels],
-            origin_t: 0.0,
-            next_k: 0,
             times: vec![0.0; RATE_RING],
             rec_end: 0,
             long_start: 0,
@@ -253,22 +264,11 @@ impl Resampler {
             slow: false,
             ok_since: None,
             tripped_hz: None,
-            scratch: vec![0.0; channels],
-            stats: ResamplerStats::default(),
+            after_gap: false,
         })
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &ResamplerConfig {
-        &self.config
-    }
-
-    /// Counters.
-    pub fn stats(&self) -> ResamplerStats {
-        self.stats
-    }
-
-    /// Time of the last accepted sample.
+    /// The latest arrival time.
     pub fn last_time(&self) -> Option<f64> {
         self.last_t
     }
@@ -290,13 +290,13 @@ impl Resampler {
         Some((n - 1) as f64 / span)
     }
 
-    /// Input rate measured over the trailing `rate_window_s`, Hz; `None` until the window has
-    /// at least `rate_window_s / 2` of data (too little to judge).
+    /// Rate over the trailing `rate_window_s`, Hz; `None` until the window has at least
+    /// `rate_window_s / 2` of data (too little to judge).
     pub fn measured_rate_hz(&self) -> Option<f64> {
         self.rate_over(self.long_start, self.config.rate_window_s)
     }
 
-    /// Input rate over the trailing `drop_window_s`, Hz; `None` until it has half of it.
+    /// Rate over the trailing `drop_window_s`, Hz; `None` until it has half of it.
     pub fn recent_rate_hz(&self) -> Option<f64> {
         self.rate_over(self.drop_start, self.config.drop_window_s)
     }
@@ -311,14 +311,52 @@ impl Resampler {
         }
     }
 
-    /// True while the input is too slow (see the module doc for the rule and its hysteresis).
+    /// True while too slow (see the module doc for the rule and its hysteresis).
     pub fn is_too_slow(&self) -> bool {
         self.slow
     }
 
-    /// True when no sample arrived for longer than `max_gap_s` before `now_s`.
+    /// True when nothing arrived for longer than `max_gap_s` before `now_s`.
     pub fn gap_pending(&self, now_s: f64) -> bool {
         matches!(self.last_t, Some(t) if now_s - t > self.config.max_gap_s)
+    }
+
+    /// Records an arrival at finite time `t` and applies the rate rule.
+    pub fn arrive(&mut self, t: f64) -> Arrival {
+        let Some(t0) = self.last_t else {
+            self.record_time(t);
+            self.last_t = Some(t);
+            return Arrival::First;
+        };
+        if t == t0 {
+            return Arrival::Duplicate;
+        }
+        if t < t0 {
+            return Arrival::OutOfOrder;
+        }
+        self.last_t = Some(t);
+        if t - t0 > self.config.max_gap_s {
+            // A gap inside a too-slow episode does not end it (a lossy stream has gaps): the
+            // estimates start again and the resume rule must hold on fresh data.
+            self.clear_rate_window();
+            self.record_time(t);
+            // Two gaps in a row with nothing between them: the stream itself is slower than
+            // 1 / max_gap_s (e.g. 4 Hz telemetry), not interrupted; refuse it like any other
+            // slow stream rather than restarting on every sample.
+            let hz = 1.0 / (t - t0);
+            if self.after_gap && hz < self.config.min_rate_fraction * self.config.rate_hz {
+                if !self.slow {
+                    self.tripped_hz = Some(hz);
+                }
+                self.slow = true;
+                self.ok_since = None;
+            }
+            self.after_gap = true;
+            return Arrival::Gap;
+        }
+        self.after_gap = false;
+        self.record_time(t);
+        Arrival::Next
     }
 
     /// Forgets the arrival times (the rate estimates start again); `slow` is kept.
@@ -379,19 +417,105 @@ impl Resampler {
         }
     }
 
+    /// Forgets everything (including the too-slow state).
+    pub fn reset(&mut self) {
+        self.last_t = None;
+        self.clear_rate_window();
+        self.slow = false;
+        self.after_gap = false;
+    }
+}
+
+/// The resampler's state. Values per sample: `channels`. Not serialisable on purpose: its
+/// fields are consistent by construction only (a deserialised one would skip validation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resampler {
+    config: ResamplerConfig,
+    channels: usize,
+    meter: RateMeter,
+    last_v: Vec<f64>,
+    origin_t: f64,
+    next_k: u64,
+    scratch: Vec<f64>,
+    stats: ResamplerStats,
+}
+
+impl Resampler {
+    /// Resampler for `channels` values per sample.
+    pub fn new(config: ResamplerConfig, channels: usize) -> Result<Self> {
+        config.validate()?;
+        if channels == 0 {
+            return Err(invalid("resampler.channels", channels, ">= 1"));
+        }
+        Ok(Self {
+            config,
+            channels,
+            meter: RateMeter::new(config)?,
+            last_v: vec![0.0; channels],
+            origin_t: 0.0,
+            next_k: 0,
+            scratch: vec![0.0; channels],
+            stats: ResamplerStats::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ResamplerConfig {
+        &self.config
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> ResamplerStats {
+        self.stats
+    }
+
+    /// The rate meter of the samples used.
+    pub fn meter(&self) -> &RateMeter {
+        &self.meter
+    }
+
+    /// Time of the last accepted sample.
+    pub fn last_time(&self) -> Option<f64> {
+        self.meter.last_time()
+    }
+
+    /// Input rate measured over the trailing `rate_window_s`, Hz; `None` until the window has
+    /// at least `rate_window_s / 2` of data (too little to judge).
+    pub fn measured_rate_hz(&self) -> Option<f64> {
+        self.meter.measured_rate_hz()
+    }
+
+    /// Input rate over the trailing `drop_window_s`, Hz; `None` until it has half of it.
+    pub fn recent_rate_hz(&self) -> Option<f64> {
+        self.meter.recent_rate_hz()
+    }
+
+    /// The lower of the two rate estimates that are known, Hz: the one that explains a
+    /// too-slow state. While too slow with neither known (after a gap), the rate it tripped at.
+    pub fn limiting_rate_hz(&self) -> Option<f64> {
+        self.meter.limiting_rate_hz()
+    }
+
+    /// True while the input is too slow (see the module doc for the rule and its hysteresis).
+    pub fn is_too_slow(&self) -> bool {
+        self.meter.is_too_slow()
+    }
+
+    /// True when no sample arrived for longer than `max_gap_s` before `now_s`.
+    pub fn gap_pending(&self, now_s: f64) -> bool {
+        self.meter.gap_pending(now_s)
+    }
+
     fn restart_at(&mut self, t: f64, v: &[f64]) {
         self.origin_t = t;
         self.next_k = 0;
-        self.last_t = Some(t);
         self.last_v.copy_from_slice(v);
     }
 
     /// Forgets everything but the counters.
     pub fn reset(&mut self) {
-        self.last_t = None;
+        self.meter.reset();
         self.next_k = 0;
-        self.clear_rate_window();
-        self.slow = false;
     }
 
     /// Feeds one sample; `emit(t_grid, values)` is called for each grid sample it completes.
@@ -414,38 +538,36 @@ impl Resampler {
             ));
         }
         let dt_grid = 1.0 / self.config.rate_hz;
-        let Some(t0) = self.last_t else {
-            self.stats.accepted += 1;
-            self.record_time(t);
-            self.restart_at(t, values);
-            return Ok(self.emit_first(values, &mut emit));
-        };
-        if t == t0 {
-            self.stats.duplicates += 1;
-            return Ok(PushOutcome::Duplicate);
-        }
-        if t < t0 {
-            self.stats.out_of_order += 1;
-            return Ok(PushOutcome::OutOfOrder);
-        }
-        self.stats.accepted += 1;
-        if t - t0 > self.config.max_gap_s {
-            self.stats.gaps += 1;
-            // A gap inside a too-slow episode does not end it (a lossy stream has gaps): the
-            // estimates start again and the resume rule must hold on fresh data.
-            self.clear_rate_window();
-            self.record_time(t);
-            self.restart_at(t, values);
-            if self.slow {
-                self.next_k = 1;
-                self.stats.too_slow += 1;
-            } else {
-                self.emit_first(values, &mut emit);
+        let t0 = self.meter.last_time().unwrap_or(t);
+        match self.meter.arrive(t) {
+            Arrival::First => {
+                self.stats.accepted += 1;
+                self.restart_at(t, values);
+                return Ok(self.emit_first(values, &mut emit));
             }
-            return Ok(PushOutcome::Gap);
+            Arrival::Duplicate => {
+                self.stats.duplicates += 1;
+                return Ok(PushOutcome::Duplicate);
+            }
+            Arrival::OutOfOrder => {
+                self.stats.out_of_order += 1;
+                return Ok(PushOutcome::OutOfOrder);
+            }
+            Arrival::Gap => {
+                self.stats.accepted += 1;
+                self.stats.gaps += 1;
+                self.restart_at(t, values);
+                if self.meter.is_too_slow() {
+                    self.next_k = 1;
+                    self.stats.too_slow += 1;
+                } else {
+                    self.emit_first(values, &mut emit);
+                }
+                return Ok(PushOutcome::Gap);
+            }
+            Arrival::Next => self.stats.accepted += 1,
         }
-        self.record_time(t);
-        let too_slow = self.slow;
+        let too_slow = self.meter.is_too_slow();
         loop {
             let tg = self.origin_t + self.next_k as f64 * dt_grid;
             if tg > t + GRID_TOLERANCE_S {
@@ -471,7 +593,6 @@ impl Resampler {
             }
             self.next_k += 1;
         }
-        self.last_t = Some(t);
         self.last_v.copy_from_slice(values);
         if too_slow {
             self.stats.too_slow += 1;
@@ -738,6 +859,38 @@ mod tests {
         // a reset does end it
         r.reset();
         assert!(!r.is_too_slow());
+    }
+
+    #[test]
+    fn two_gaps_in_a_row_are_a_slow_stream() {
+        // 10 Hz into 500 Hz (max_gap_s 0.05): a single gap restarts, a second one in a row
+        // (no normal interval between) trips too slow at the interval's rate.
+        let mut r = Resampler::new(ResamplerConfig::new(500.0), 1).unwrap();
+        let outcomes: Vec<PushOutcome> = (0..5)
+            .map(|k| collect(&mut r, k as f64 * 0.1, &[0.0]).0)
+            .collect();
+        assert_eq!(
+            outcomes,
+            [
+                PushOutcome::Accepted,
+                PushOutcome::Gap,
+                PushOutcome::Gap,
+                PushOutcome::Gap,
+                PushOutcome::Gap
+            ]
+        );
+        assert!(r.is_too_slow());
+        assert!((r.limiting_rate_hz().unwrap() - 10.0).abs() < 1e-9);
+        assert_eq!((r.stats().gaps, r.stats().too_slow), (4, 3));
+        // a gap, then normal intervals, then another gap: two interruptions, not slow
+        let mut r = Resampler::new(ResamplerConfig::new(500.0), 1).unwrap();
+        let mut t = 0.0;
+        for k in 0..40 {
+            t += if k % 20 == 10 { 0.2 } else { 0.002 };
+            collect(&mut r, t, &[0.0]);
+        }
+        assert!(!r.is_too_slow());
+        assert_eq!(r.stats().gaps, 2);
     }
 
     #[test]

@@ -104,6 +104,7 @@ fn stream_push_allocates_nothing() {
     let mut s = StreamMonitor::new(monitor(), ResamplerConfig::new(500.0)).unwrap();
     let before = ALLOCS.load(Ordering::Relaxed);
     let mut n_out = 0usize;
+    let (mut n_events, mut n_degraded) = (0usize, 0usize);
     let mut t = 0.0;
     for i in 0..12_000 {
         t += if i == 5000 {
@@ -113,15 +114,31 @@ fn stream_push_allocates_nothing() {
         } else {
             1.0 / 1017.0
         };
-        s.push(t, &speeds(i), Some(true), |_, _| n_out += 1)
-            .unwrap();
+        let mut row = speeds(i);
+        if i % 613 == 0 {
+            row[2] = f64::NAN; // dropped by cleaning, bridged like a lost sample
+        }
+        if (9000..9200).contains(&i) {
+            row[0] = -1.0; // an invalid-input spell (rows arrive, none usable)
+        }
+        s.push(t, &row, Some(true), |_, _| n_out += 1).unwrap();
+        n_events += s.events().len();
         if i % 100 == 0 {
             s.tick(t + 0.001);
         }
+        n_degraded += usize::from(s.status().state == cbefore_core::MonitorState::Degraded);
     }
+    let verdict = s.verdict();
     let after = ALLOCS.load(Ordering::Relaxed);
     assert_eq!(after - before, 0, "push allocated {} times", after - before);
-    assert!(n_out > 5000);
+    // ~11.3 s at 1017 Hz, less the 20 Hz stretch's resume hold and the invalid spell
+    assert!(n_out > 4500, "{n_out} outputs");
+    assert!(
+        n_events >= 3 && n_degraded > 100,
+        "{n_events} events, {n_degraded} degraded"
+    );
+    assert_eq!(verdict, cbefore_core::LogVerdict::Usable);
+    assert!(s.stats().negative_rows >= 199 && s.stats().non_finite_rows > 10);
 }
 
 fn ar2_step_allocates_nothing() {
