@@ -16,7 +16,12 @@ from cbefore._core import (
     BUILTIN_LAYOUTS,
     PRESETS,
     PROFILE_VERSION,
+    REASON_CODES,
+    REASON_NAMES,
+    STATE_CODES,
+    STATE_NAMES,
     Ar2Result,
+    LogVerdict,
     Monitor,
     MotorLayout,
     Profile,
@@ -42,27 +47,21 @@ from cbefore.errors import (
     TelemetryTooSlowError,
 )
 
-#: State names indexed by ``StepResult.state_code`` / ``RunResult.state``.
-STATE_NAMES: tuple[str, ...] = (
-    "inactive",
-    "warming_up",
-    "nominal",
-    "forecast",
-    "loc",
-    "degraded",
-)
-
 __all__ = [
     "AR2_STATUS_NAMES",
     "BUILTIN_LAYOUTS",
     "PRESETS",
     "PROFILE_VERSION",
+    "REASON_CODES",
+    "REASON_NAMES",
+    "STATE_CODES",
     "STATE_NAMES",
     "Ar2Result",
     "CbeforeError",
     "ConfigError",
     "InputError",
     "LogReadError",
+    "LogVerdict",
     "Monitor",
     "MotorLayout",
     "Profile",

@@ -8,11 +8,28 @@ import numpy.typing as npt
 
 __all__ = [
     "AR2_STATUS_NAMES",
+    "ASSUMED_LOC_RANGE",
     "BUILTIN_LAYOUTS",
+    "DEFAULT_MAX_ATOMS",
+    "DEFAULT_MIN_VALID_FRACTION",
+    "INPUT_EVENTS",
+    "MAX_DETECTOR_SAMPLES",
+    "MAX_DETECTOR_WINDOWS",
+    "MAX_PROFILE_BYTES",
+    "MAX_SIGNALS",
+    "MAX_TOO_SLOW_FRACTION",
+    "MAX_WINDOW",
     "PRESETS",
     "PROFILE_VERSION",
+    "REASON_CODES",
+    "REASON_DESCRIPTIONS",
+    "REASON_NAMES",
+    "RESAMPLER_DEFAULTS",
+    "STATE_CODES",
+    "STATE_NAMES",
     "Ar2Result",
     "EscAssembler",
+    "LogVerdict",
     "Monitor",
     "MotorLayout",
     "Profile",
@@ -38,6 +55,26 @@ BUILTIN_LAYOUTS: list[str]
 PROFILE_VERSION: int
 #: Names of the AR(2) status codes (``Ar2Result.status``), indexed by code.
 AR2_STATUS_NAMES: list[str]
+#: State names indexed by code (``StepResult.state_code``, ``RunResult.state``).
+STATE_NAMES: tuple[str, ...]
+STATE_CODES: dict[str, int]
+#: Reason names indexed by code (``StepResult.reason_code``, ``RunResult.reason``).
+REASON_NAMES: tuple[str, ...]
+REASON_CODES: dict[str, int]
+REASON_DESCRIPTIONS: dict[str, str]
+#: Input events a ``StreamMonitor`` reports (``RunResult.events``, ``StreamMonitor.events``).
+INPUT_EVENTS: tuple[str, ...]
+#: The paper's assumed LOC reference U[lo, hi].
+ASSUMED_LOC_RANGE: tuple[float, float]
+DEFAULT_MAX_ATOMS: int
+DEFAULT_MIN_VALID_FRACTION: float
+MAX_PROFILE_BYTES: int
+MAX_WINDOW: int
+MAX_DETECTOR_SAMPLES: int
+MAX_SIGNALS: int
+MAX_DETECTOR_WINDOWS: int
+MAX_TOO_SLOW_FRACTION: float
+RESAMPLER_DEFAULTS: dict[str, float]
 
 _F64 = npt.NDArray[np.float64]
 
@@ -95,7 +132,7 @@ class Profile:
         settle_time_s: float | None = None,
         use_armed_flag: bool | None = None,
         min_valid_fraction: float | None = None,
-        max_atoms: int = 1000,
+        max_atoms: int | None = None,
         provenance: str | None = None,
     ) -> Profile: ...
     @staticmethod
@@ -137,9 +174,15 @@ class StepResult:
     @property
     def state_code(self) -> int: ...
     @property
+    def reason(self) -> str: ...
+    @property
+    def reason_code(self) -> int: ...
+    @property
     def detrended(self) -> list[float]: ...
     @property
     def ews(self) -> list[float]: ...
+    @property
+    def prior(self) -> list[list[float]]: ...
     @property
     def posterior(self) -> list[list[float]]: ...
     @property
@@ -164,9 +207,13 @@ class RunResult:
     @property
     def state(self) -> npt.NDArray[np.uint8]: ...
     @property
+    def reason(self) -> npt.NDArray[np.uint8]: ...
+    @property
     def detrended(self) -> _F64: ...
     @property
     def ews(self) -> _F64: ...
+    @property
+    def prior(self) -> _F64: ...
     @property
     def posterior(self) -> _F64: ...
     @property
@@ -214,18 +261,23 @@ class StreamMonitor:
         profile: Profile,
         *,
         method: str = "linear",
-        max_gap_s: float = 0.05,
-        min_rate_fraction: float = 0.9,
-        rate_window_s: float = 1.0,
-        drop_window_s: float = 0.1,
-        drop_rate_fraction: float = 0.75,
-        resume_rate_fraction: float = 0.92,
-        resume_hold_s: float = 0.5,
+        max_gap_s: float | None = None,
+        min_rate_fraction: float | None = None,
+        rate_window_s: float | None = None,
+        drop_window_s: float | None = None,
+        drop_rate_fraction: float | None = None,
+        resume_rate_fraction: float | None = None,
+        resume_hold_s: float | None = None,
     ) -> StreamMonitor: ...
     @property
     def profile(self) -> Profile: ...
     @property
     def health(self) -> str: ...
+    @property
+    def status(self) -> tuple[str, str]: ...
+    @property
+    def events(self) -> list[str]: ...
+    def verdict(self) -> LogVerdict: ...
     @property
     def measured_rate_hz(self) -> float | None: ...
     @property
@@ -244,6 +296,15 @@ class StreamMonitor:
         self, t_s: npt.ArrayLike, rpm: npt.ArrayLike, armed: npt.ArrayLike | None = None
     ) -> RunResult: ...
     def reset(self) -> None: ...
+
+@final
+class LogVerdict:
+    @property
+    def kind(self) -> str: ...
+    @property
+    def rate_hz(self) -> float | None: ...
+    @property
+    def required_hz(self) -> float | None: ...
 
 def rotor_speed_differences(rpm: npt.ArrayLike, layout: MotorLayout | str) -> _F64: ...
 def rolling_detrend(x: npt.ArrayLike, window: int) -> _F64: ...

@@ -4,6 +4,7 @@
 #![forbid(unsafe_code)]
 
 mod ar2;
+mod constants;
 mod convert;
 mod errors;
 mod functions;
@@ -17,9 +18,7 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("PRESETS", cbefore_core::PRESETS.to_vec())?;
-    m.add("BUILTIN_LAYOUTS", cbefore_core::BUILTIN_LAYOUTS.to_vec())?;
-    m.add("PROFILE_VERSION", cbefore_core::PROFILE_VERSION)?;
+    constants::register(m)?;
     m.add_class::<profile::Reference>()?;
     m.add_class::<profile::MotorLayout>()?;
     m.add_class::<profile::Profile>()?;
@@ -27,6 +26,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<monitor::RunResult>()?;
     m.add_class::<monitor::Monitor>()?;
     m.add_class::<monitor::StreamMonitor>()?;
+    m.add_class::<monitor::LogVerdict>()?;
     functions::register(m)?;
     ar2::register(m)?;
     mavlink::register(m)?;

@@ -18,10 +18,12 @@ pub struct StepResult {
     #[pyo3(get)]
     t: f64,
     state: core_::MonitorState,
+    reason: core_::Reason,
     #[pyo3(get)]
     detrended: Vec<f64>,
     #[pyo3(get)]
     ews: Vec<f64>,
+    prior: Vec<f64>,
     posterior: Vec<f64>,
     d: usize,
     #[pyo3(get)]
@@ -42,8 +44,10 @@ impl StepResult {
             sample: o.sample,
             t,
             state: o.state,
+            reason: o.reason,
             detrended: o.detrended.clone(),
             ews: o.ews.clone(),
+            prior: o.prior.clone(),
             posterior: o.posterior.clone(),
             d,
             window_probability: o.window_probability.clone(),
@@ -66,16 +70,31 @@ impl StepResult {
     /// State as its integer code (see `STATE_NAMES`).
     #[getter]
     fn state_code(&self) -> u8 {
-        self.state as u8
+        self.state.code()
+    }
+
+    /// Why the monitor is in its state (see `REASON_NAMES`; `none` for nominal, forecast, loc).
+    #[getter]
+    fn reason(&self) -> &'static str {
+        self.reason.name()
+    }
+
+    /// Reason as its integer code.
+    #[getter]
+    fn reason_code(&self) -> u8 {
+        self.reason.code()
+    }
+
+    /// Priors `P(L)` as `[signal][window]` (NaN where a detector has no output).
+    #[getter]
+    fn prior(&self) -> Vec<Vec<f64>> {
+        by_signal(&self.prior, self.d)
     }
 
     /// Posteriors as `[signal][window]`.
     #[getter]
     fn posterior(&self) -> Vec<Vec<f64>> {
-        self.posterior
-            .chunks(self.d.max(1))
-            .map(|c| c.to_vec())
-            .collect()
+        by_signal(&self.posterior, self.d)
     }
 
     /// True when a forecast or LOC-now is issued.
@@ -86,13 +105,19 @@ impl StepResult {
 
     fn __repr__(&self) -> String {
         format!(
-            "StepResult(sample={}, state='{}', dt_loc_s={:?}, window_probability={:?})",
+            "StepResult(sample={}, state='{}', reason='{}', dt_loc_s={:?}, window_probability={:?})",
             self.sample,
             self.state.name(),
+            self.reason.name(),
             self.dt_loc_s,
             self.window_probability
         )
     }
+}
+
+/// A signal-major `k * d` vector as `[signal][window]`.
+fn by_signal(v: &[f64], d: usize) -> Vec<Vec<f64>> {
+    v.chunks(d.max(1)).map(|c| c.to_vec()).collect()
 }
 
 /// Columns of many samples (numpy arrays, one row per processed uniform-rate sample).
@@ -104,10 +129,16 @@ pub struct RunResult {
     sample: Py<PyAny>,
     #[pyo3(get)]
     state: Py<PyAny>,
+    /// Reason codes (`REASON_NAMES`).
+    #[pyo3(get)]
+    reason: Py<PyAny>,
     #[pyo3(get)]
     detrended: Py<PyAny>,
     #[pyo3(get)]
     ews: Py<PyAny>,
+    /// Priors `P(L)`, `(N, K, d)`.
+    #[pyo3(get)]
+    prior: Py<PyAny>,
     #[pyo3(get)]
     posterior: Py<PyAny>,
     #[pyo3(get)]
@@ -120,7 +151,7 @@ pub struct RunResult {
     dt_loc_s: Py<PyAny>,
     #[pyo3(get)]
     loc_now: Py<PyAny>,
-    /// Input-level events `(t, kind)`: `gap`, `too_slow`, `rate_ok`.
+    /// Input-level events `(t, kind)` as the core reports them (`INPUT_EVENTS`).
     #[pyo3(get)]
     events: Vec<(f64, String)>,
 }
@@ -139,8 +170,10 @@ impl RunResult {
             ("t", &self.t),
             ("sample", &self.sample),
             ("state", &self.state),
+            ("reason", &self.reason),
             ("detrended", &self.detrended),
             ("ews", &self.ews),
+            ("prior", &self.prior),
             ("posterior", &self.posterior),
             ("window_probability", &self.window_probability),
             ("new_detection", &self.new_detection),
@@ -163,8 +196,10 @@ struct Columns {
     t: Vec<f64>,
     sample: Vec<u64>,
     state: Vec<u8>,
+    reason: Vec<u8>,
     detrended: Vec<f64>,
     ews: Vec<f64>,
+    prior: Vec<f64>,
     posterior: Vec<f64>,
     window_probability: Vec<f64>,
     new_detection: Vec<bool>,
@@ -183,8 +218,10 @@ impl Columns {
             t: Vec::with_capacity(n),
             sample: Vec::with_capacity(n),
             state: Vec::with_capacity(n),
+            reason: Vec::with_capacity(n),
             detrended: Vec::with_capacity(n * k),
             ews: Vec::with_capacity(n * k),
+            prior: Vec::with_capacity(n * k * d),
             posterior: Vec::with_capacity(n * k * d),
             window_probability: Vec::with_capacity(n * d),
             new_detection: Vec::with_capacity(n * d),
@@ -199,9 +236,11 @@ impl Columns {
         self.n += 1;
         self.t.push(t);
         self.sample.push(o.sample);
-        self.state.push(o.state as u8);
+        self.state.push(o.state.code());
+        self.reason.push(o.reason.code());
         self.detrended.extend_from_slice(&o.detrended);
         self.ews.extend_from_slice(&o.ews);
+        self.prior.extend_from_slice(&o.prior);
         self.posterior.extend_from_slice(&o.posterior);
         self.window_probability
             .extend_from_slice(&o.window_probability);
@@ -218,12 +257,17 @@ impl Columns {
             t: a1(self.t),
             sample: PyArray1::from_vec(py, self.sample).into_any().unbind(),
             state: PyArray1::from_vec(py, self.state).into_any().unbind(),
+            reason: PyArray1::from_vec(py, self.reason).into_any().unbind(),
             detrended: PyArray1::from_vec(py, self.detrended)
                 .reshape([n, k])?
                 .into_any()
                 .unbind(),
             ews: PyArray1::from_vec(py, self.ews)
                 .reshape([n, k])?
+                .into_any()
+                .unbind(),
+            prior: PyArray1::from_vec(py, self.prior)
+                .reshape([n, k, d])?
                 .into_any()
                 .unbind(),
             posterior: PyArray1::from_vec(py, self.posterior)
@@ -436,19 +480,12 @@ impl Monitor {
     }
 }
 
-fn outcome_event(o: core_::PushOutcome, was_slow: bool) -> Option<&'static str> {
-    match o {
-        core_::PushOutcome::Gap => Some("gap"),
-        core_::PushOutcome::TooSlow if !was_slow => Some("too_slow"),
-        core_::PushOutcome::Accepted if was_slow => Some("rate_ok"),
-        _ => None,
-    }
-}
-
 /// `(callable, args)` for pickle.
 type Reduce = (Py<PyAny>, (String, Py<PyAny>));
 
-/// Resampler + monitor for timestamped telemetry (the daemon's and replay's common path).
+/// Cleaning + resampler + monitor for timestamped telemetry (the one path of the daemon,
+/// replay, calibration and evaluation). Rows with a non-finite or negative rotor speed are
+/// dropped and counted (`stats`); the input's health and events come from the core.
 ///
 /// Too-slow input is refused, never upsampled: the 1 s rate below `min_rate_fraction` or the
 /// 0.1 s rate below `drop_rate_fraction` of the profile's rate trips `too_slow` at once; it
@@ -462,43 +499,37 @@ pub struct StreamMonitor {
 
 #[pymethods]
 impl StreamMonitor {
-    /// Stream monitor for `profile`; resampling `method` is `linear` or `zoh`.
+    /// Stream monitor for `profile`; resampling `method` is `linear` or `zoh`. The other
+    /// settings default to the core's (`RESAMPLER_DEFAULTS`; docs/algorithm.md section 8).
     #[new]
     #[pyo3(signature = (
-        profile, *, method="linear", max_gap_s=0.05, min_rate_fraction=0.9, rate_window_s=1.0,
-        drop_window_s=0.1, drop_rate_fraction=0.75, resume_rate_fraction=0.92, resume_hold_s=0.5,
+        profile, *, method="linear", max_gap_s=None, min_rate_fraction=None, rate_window_s=None,
+        drop_window_s=None, drop_rate_fraction=None, resume_rate_fraction=None,
+        resume_hold_s=None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         profile: &Profile,
         method: &str,
-        max_gap_s: f64,
-        min_rate_fraction: f64,
-        rate_window_s: f64,
-        drop_window_s: f64,
-        drop_rate_fraction: f64,
-        resume_rate_fraction: f64,
-        resume_hold_s: f64,
+        max_gap_s: Option<f64>,
+        min_rate_fraction: Option<f64>,
+        rate_window_s: Option<f64>,
+        drop_window_s: Option<f64>,
+        drop_rate_fraction: Option<f64>,
+        resume_rate_fraction: Option<f64>,
+        resume_hold_s: Option<f64>,
     ) -> PyResult<Self> {
-        let method = match method {
-            "linear" => core_::ResampleMethod::Linear,
-            "zoh" | "zero_order_hold" => core_::ResampleMethod::ZeroOrderHold,
-            _ => {
-                return Err(crate::errors::config_error(format!(
-                    "method `{method}`: expected `linear` or `zoh`"
-                )))
-            }
-        };
+        let d = core_::ResamplerConfig::new(profile.inner.config.sample_rate_hz);
         let cfg = core_::ResamplerConfig {
-            rate_hz: profile.inner.config.sample_rate_hz,
-            method,
-            max_gap_s,
-            min_rate_fraction,
-            rate_window_s,
-            drop_window_s,
-            drop_rate_fraction,
-            resume_rate_fraction,
-            resume_hold_s,
+            method: crate::constants::resample_method(method)?,
+            max_gap_s: max_gap_s.unwrap_or(d.max_gap_s),
+            min_rate_fraction: min_rate_fraction.unwrap_or(d.min_rate_fraction),
+            rate_window_s: rate_window_s.unwrap_or(d.rate_window_s),
+            drop_window_s: drop_window_s.unwrap_or(d.drop_window_s),
+            drop_rate_fraction: drop_rate_fraction.unwrap_or(d.drop_rate_fraction),
+            resume_rate_fraction: resume_rate_fraction.unwrap_or(d.resume_rate_fraction),
+            resume_hold_s: resume_hold_s.unwrap_or(d.resume_hold_s),
+            ..d
         };
         let monitor = profile.inner.monitor().py()?;
         Ok(Self {
@@ -515,15 +546,29 @@ impl StreamMonitor {
         }
     }
 
-    /// Input health: no_data, ok, gap, too_slow.
+    /// Input health: no_data, ok, gap, too_slow, invalid_input.
     #[getter]
     fn health(&self) -> &'static str {
-        match self.inner.health() {
-            core_::InputHealth::NoData => "no_data",
-            core_::InputHealth::Ok => "ok",
-            core_::InputHealth::Gap => "gap",
-            core_::InputHealth::TooSlow => "too_slow",
-        }
+        self.inner.health().name()
+    }
+
+    /// `(state, reason)` to show now: `degraded` with the input's reason (gap, too_slow,
+    /// invalid_input) while the input is unusable, else the monitor's last state and reason.
+    #[getter]
+    fn status(&self) -> (&'static str, &'static str) {
+        let s = self.inner.status();
+        (s.state.name(), s.reason.name())
+    }
+
+    /// The input events (`INPUT_EVENTS`) of the last `push` or `tick`.
+    #[getter]
+    fn events(&self) -> Vec<&'static str> {
+        self.inner.events().iter().map(|e| e.name()).collect()
+    }
+
+    /// The offline decision about everything pushed so far (docs/algorithm.md section 8).
+    fn verdict(&self) -> LogVerdict {
+        LogVerdict::from(self.inner.verdict())
     }
 
     /// Measured input rate over the trailing window, Hz (None until known).
@@ -547,21 +592,28 @@ impl StreamMonitor {
     /// Rate the profile needs over the 1 s window, Hz.
     #[getter]
     fn required_rate_hz(&self) -> f64 {
-        let c = self.inner.resampler().config();
-        c.rate_hz * c.min_rate_fraction
+        self.inner.required_rate_hz()
     }
 
-    /// Counters: accepted, duplicates, out_of_order, gaps, too_slow, emitted.
+    /// Counters: accepted, duplicates, out_of_order, gaps, too_slow, emitted (resampler),
+    /// non_finite_rows, negative_rows (dropped by cleaning).
     #[getter]
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.inner.stats();
+        let r = s.resampler;
         let d = PyDict::new(py);
-        d.set_item("accepted", s.accepted)?;
-        d.set_item("duplicates", s.duplicates)?;
-        d.set_item("out_of_order", s.out_of_order)?;
-        d.set_item("gaps", s.gaps)?;
-        d.set_item("too_slow", s.too_slow)?;
-        d.set_item("emitted", s.emitted)?;
+        for (k, v) in [
+            ("accepted", r.accepted),
+            ("duplicates", r.duplicates),
+            ("out_of_order", r.out_of_order),
+            ("gaps", r.gaps),
+            ("too_slow", r.too_slow),
+            ("emitted", r.emitted),
+            ("non_finite_rows", s.non_finite_rows),
+            ("negative_rows", s.negative_rows),
+        ] {
+            d.set_item(k, v)?;
+        }
         Ok(d)
     }
 
@@ -582,17 +634,11 @@ impl StreamMonitor {
                 out.push(StepResult::from_output(s, tg, d))
             })
             .py()?;
-        let name = match o {
-            core_::PushOutcome::Accepted => "accepted",
-            core_::PushOutcome::Duplicate => "duplicate",
-            core_::PushOutcome::OutOfOrder => "out_of_order",
-            core_::PushOutcome::Gap => "gap",
-            core_::PushOutcome::TooSlow => "too_slow",
-        };
-        Ok((out, name))
+        Ok((out, crate::constants::outcome_name(o)))
     }
 
-    /// Tells the stream the time is `now_s` without a sample; True when a gap starts.
+    /// Tells the stream the time is `now_s` without a sample; True when a gap (or an
+    /// invalid-input spell: rows arrive, none usable) starts and the windows restart.
     fn tick(&mut self, now_s: f64) -> PyResult<bool> {
         if !now_s.is_finite() {
             return Err(input_error(format!("now_s = {now_s} is not finite")));
@@ -634,7 +680,6 @@ impl StreamMonitor {
         let cols = py.detach(|| -> Result<Columns, core_::Error> {
             let mut cols = Columns::with_capacity((n as f64 * 1.1) as usize + 16, k, d);
             let mut row_buf = vec![0.0; motors];
-            let mut was_slow = inner.health() == core_::InputHealth::TooSlow;
             for (i, row) in view.rows().into_iter().enumerate() {
                 let a = armed_view.as_ref().map(|a| a[i]);
                 // Borrow C-contiguous rows; copy only strided ones.
@@ -648,14 +693,9 @@ impl StreamMonitor {
                     }
                 };
                 let t = tv[i];
-                let o = inner.push(t, speeds, a, |tg, s| cols.push(tg, s))?;
-                if let Some(ev) = outcome_event(o, was_slow) {
-                    cols.events.push((t, ev.to_string()));
-                }
-                match o {
-                    core_::PushOutcome::TooSlow => was_slow = true,
-                    core_::PushOutcome::Accepted | core_::PushOutcome::Gap => was_slow = false,
-                    _ => {}
+                inner.push(t, speeds, a, |tg, s| cols.push(tg, s))?;
+                for e in inner.events() {
+                    cols.events.push((t, e.name().to_string()));
                 }
             }
             Ok(cols)
@@ -666,5 +706,47 @@ impl StreamMonitor {
     /// Back to the state right after construction (counters kept).
     fn reset(&mut self) {
         self.inner.reset();
+    }
+}
+
+/// The offline decision about a whole log (`StreamMonitor.verdict()`).
+#[pyclass(module = "cbefore._core", frozen)]
+pub struct LogVerdict {
+    /// `usable`, `too_slow` or `no_valid_rows`.
+    #[pyo3(get)]
+    kind: &'static str,
+    /// Mean input rate over the too-slow samples, Hz (`too_slow` only).
+    #[pyo3(get)]
+    rate_hz: Option<f64>,
+    /// The rate the profile needs, Hz (`too_slow` only).
+    #[pyo3(get)]
+    required_hz: Option<f64>,
+}
+
+impl From<core_::LogVerdict> for LogVerdict {
+    fn from(v: core_::LogVerdict) -> Self {
+        let (kind, rate_hz, required_hz) = match v {
+            core_::LogVerdict::Usable => ("usable", None, None),
+            core_::LogVerdict::TooSlow {
+                rate_hz,
+                required_hz,
+            } => ("too_slow", Some(rate_hz), Some(required_hz)),
+            core_::LogVerdict::NoValidRows => ("no_valid_rows", None, None),
+        };
+        Self {
+            kind,
+            rate_hz,
+            required_hz,
+        }
+    }
+}
+
+#[pymethods]
+impl LogVerdict {
+    fn __repr__(&self) -> String {
+        format!(
+            "LogVerdict('{}', rate_hz={:?}, required_hz={:?})",
+            self.kind, self.rate_hz, self.required_hz
+        )
     }
 }

@@ -1,7 +1,5 @@
 //! Python classes for reference distributions, motor layouts and profiles.
 
-use std::collections::HashMap;
-
 use cbefore_core as core_;
 use pyo3::prelude::*;
 
@@ -191,105 +189,32 @@ impl MotorLayout {
     }
 }
 
-/// One signal's reference: a Reference or samples.
-pub enum RefOne {
-    /// A Reference.
-    Ref(Reference),
-    /// Finite samples of E_k.
-    Samples(Vec<f64>),
-}
-
-/// A reference given as a Reference, samples, or a per-signal mapping of either.
-pub enum RefArg {
-    /// One for every signal.
-    All(RefOne),
-    /// Per signal (`u_p`, `u_q`, `u_r` or a full label).
-    Map(HashMap<String, RefOne>),
-}
-
-fn ref_one(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<RefOne> {
+fn ref_input(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<core_::ReferenceInput> {
     if let Ok(r) = obj.extract::<Reference>() {
-        return Ok(RefOne::Ref(r));
+        return Ok(core_::ReferenceInput::Distribution(r.inner));
     }
     let a = f64_1d(obj, what).map_err(|e| {
         config_error(format!(
             "`{what}` must be a Reference, samples, or a mapping of signal -> either ({e})"
         ))
     })?;
-    Ok(RefOne::Samples(
-        a.as_array()
-            .iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .collect(),
-    ))
+    Ok(core_::ReferenceInput::Samples(a.as_array().to_vec()))
 }
 
-fn ref_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<RefArg> {
+/// A Reference, samples, or a per-signal mapping of either, as the core's reference set.
+fn ref_set(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<core_::ReferenceSet> {
     if let Ok(d) = obj.cast::<pyo3::types::PyDict>() {
-        let mut m = HashMap::new();
+        let mut entries = Vec::with_capacity(d.len());
         for (k, v) in d.iter() {
             let key: String = k
                 .extract()
                 .map_err(|_| config_error(format!("`{what}` keys must be signal names")))?;
-            let one = ref_one(&v, &format!("{what}[{key}]"))?;
-            m.insert(key, one);
+            let one = ref_input(&v, &format!("{what}[{key}]"))?;
+            entries.push((key, one));
         }
-        return Ok(RefArg::Map(m));
+        return Ok(core_::ReferenceSet::PerSignal(entries));
     }
-    Ok(RefArg::All(ref_one(obj, what)?))
-}
-
-fn one_to_ref(one: &RefOne, max_atoms: Option<usize>) -> PyResult<core_::Reference> {
-    match one {
-        RefOne::Ref(r) => Ok(r.inner.clone()),
-        RefOne::Samples(v) => core_::Reference::empirical(v, max_atoms).py(),
-    }
-}
-
-fn resolve(
-    arg: Option<RefArg>,
-    specs: &[core_::EwsSpec],
-    what: &str,
-    max_atoms: Option<usize>,
-    default: Option<&core_::Reference>,
-) -> PyResult<Vec<core_::Reference>> {
-    match arg {
-        None => match default {
-            Some(d) => Ok(vec![d.clone(); specs.len()]),
-            None => Err(config_error(format!("`{what}` reference is required"))),
-        },
-        Some(RefArg::All(one)) => {
-            let r = one_to_ref(&one, max_atoms)?;
-            Ok(vec![r; specs.len()])
-        }
-        Some(RefArg::Map(m)) => {
-            for key in m.keys() {
-                if !specs
-                    .iter()
-                    .any(|s| s.label() == *key || s.signal.name() == key)
-                {
-                    return Err(config_error(format!(
-                        "`{what}` has an entry `{key}` for no configured signal"
-                    )));
-                }
-            }
-            specs
-                .iter()
-                .map(|s| {
-                    let one = m.get(&s.label()).or_else(|| m.get(s.signal.name()));
-                    match (one, default) {
-                        (Some(one), _) => one_to_ref(one, max_atoms),
-                        (None, Some(d)) => Ok(d.clone()),
-                        (None, None) => Err(config_error(format!(
-                            "`{what}` has no entry for signal `{}`",
-                            s.label()
-                        ))),
-                    }
-                })
-                .collect()
-        }
-    }
+    Ok(core_::ReferenceSet::All(ref_input(obj, what)?))
 }
 
 /// Configuration + layout + references: everything a monitor needs, as a versioned JSON file.
@@ -301,18 +226,19 @@ pub struct Profile {
 
 #[pymethods]
 impl Profile {
-    /// A profile from one of the paper's presets (Table 3).
+    /// A profile from one of the paper's presets (Table 3) by the core's `ProfileBuilder`.
     ///
-    /// `nominal` is required (a Reference, samples of E_k, or a per-signal mapping); `loc`
-    /// defaults to the paper's assumed uniform [0.9, 1.0]. Samples are compressed to
-    /// `max_atoms` equal-mass atoms (0 keeps every sample). `rate_hz` rescales every window to
-    /// another telemetry rate, keeping its duration. Keyword overrides change single fields;
-    /// `signals` picks the rotor-speed differences (`u_p`, `u_q`, `u_r`) to stack.
+    /// `nominal` is required (a Reference, finite samples of E_k, or a per-signal mapping);
+    /// `loc` defaults to the paper's assumed uniform [0.9, 1.0] (`ASSUMED_LOC_RANGE`). Samples
+    /// are compressed to `max_atoms` equal-mass atoms (default `DEFAULT_MAX_ATOMS`; 0 keeps
+    /// every sample). `rate_hz` rescales every window to another telemetry rate, keeping its
+    /// duration. Keyword overrides change single fields; `signals` picks the rotor-speed
+    /// differences (`u_p`, `u_q`, `u_r`) to stack.
     #[staticmethod]
     #[pyo3(signature = (preset, *, layout, nominal, loc=None, rate_hz=None, name=None,
         threshold=None, detector_windows=None, detrend_window=None, ac1_window=None, signals=None,
         idle_speed=None, settle_time_s=None, use_armed_flag=None, min_valid_fraction=None,
-        max_atoms=1000, provenance=None))]
+        max_atoms=None, provenance=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_preset(
         preset: &str,
@@ -330,81 +256,48 @@ impl Profile {
         settle_time_s: Option<f64>,
         use_armed_flag: Option<bool>,
         min_valid_fraction: Option<f64>,
-        max_atoms: usize,
+        max_atoms: Option<usize>,
         provenance: Option<String>,
     ) -> PyResult<Self> {
-        let max_atoms = (max_atoms > 0).then_some(max_atoms);
-        let layout = extract_layout(layout)?;
-        let mut config = core_::MonitorConfig::preset(preset).py()?;
-        if let Some(r) = rate_hz {
-            config = config.at_rate(r).py()?;
-        }
-        if let Some(t) = threshold {
-            config.threshold = t;
-        }
-        if let Some(w) = detector_windows {
-            config.detector_windows = w
-                .into_iter()
-                .map(|v| win(v, "detector_windows"))
-                .collect::<PyResult<Vec<_>>>()?;
-        }
-        let detrend_window = detrend_window
-            .map(|v| win(v, "detrend_window"))
-            .transpose()?;
-        let ac1_window = ac1_window.map(|v| win(v, "ac1_window")).transpose()?;
-        if let Some(names) = signals {
-            let template = config.signals[0];
-            config.signals = names
-                .iter()
-                .map(|n| {
-                    core_::Axis::from_name(n).map(|signal| core_::EwsSpec { signal, ..template })
-                })
-                .collect::<Result<Vec<_>, _>>()
-                .py()?;
-        }
-        for s in config.signals.iter_mut() {
-            if let Some(w) = detrend_window {
-                s.detrend_window = w;
-            }
-            if let Some(w) = ac1_window {
-                s.ac1_window = w;
-            }
-        }
-        if let Some(v) = idle_speed {
-            config.gate.idle_speed = v;
-        }
-        if let Some(v) = settle_time_s {
-            config.gate.settle_time_s = v;
-        }
-        if let Some(v) = use_armed_flag {
-            config.gate.use_armed_flag = v;
-        }
-        if let Some(v) = min_valid_fraction {
-            config.min_valid_fraction = v;
-        }
-        config.validate().py()?;
-        let assumed = core_::Reference::uniform(0.9, 1.0).py()?;
-        let nominal = ref_arg(nominal, "nominal")?;
-        let loc = match loc {
-            Some(l) if !l.is_none() => Some(ref_arg(l, "loc")?),
-            _ => None,
+        let overrides = core_::ConfigOverrides {
+            rate_hz,
+            threshold,
+            detector_windows: detector_windows
+                .map(|w| w.into_iter().map(|v| win(v, "detector_windows")).collect())
+                .transpose()?,
+            detrend_window: detrend_window
+                .map(|v| win(v, "detrend_window"))
+                .transpose()?,
+            ac1_window: ac1_window.map(|v| win(v, "ac1_window")).transpose()?,
+            signals: signals
+                .map(|names| names.iter().map(|n| core_::Axis::from_name(n)).collect())
+                .transpose()
+                .py()?,
+            idle_speed,
+            settle_time_s,
+            use_armed_flag,
+            min_valid_fraction,
         };
-        let noms = resolve(Some(nominal), &config.signals, "nominal", max_atoms, None)?;
-        let locs = resolve(loc, &config.signals, "loc", max_atoms, Some(&assumed))?;
-        let refs = locs
-            .into_iter()
-            .zip(noms)
-            .map(|(loc, nominal)| core_::SignalReferences { loc, nominal })
-            .collect();
-        let mut p = core_::Profile::new(
-            &name.unwrap_or_else(|| preset.to_string()),
-            config,
-            layout,
-            refs,
-        )
-        .py()?;
-        p.provenance = provenance.unwrap_or_default();
-        Ok(Self { inner: p })
+        let mut b = core_::ProfileBuilder::new(preset, extract_layout(layout)?)
+            .overrides(overrides)
+            .nominal(ref_set(nominal, "nominal")?)
+            .max_atoms(match max_atoms {
+                None => Some(core_::DEFAULT_MAX_ATOMS),
+                Some(0) => None,
+                Some(k) => Some(k),
+            });
+        if let Some(l) = loc.filter(|l| !l.is_none()) {
+            b = b.loc(ref_set(l, "loc")?);
+        }
+        if let Some(n) = &name {
+            b = b.name(n);
+        }
+        if let Some(p) = &provenance {
+            b = b.provenance(p);
+        }
+        Ok(Self {
+            inner: b.build().py()?,
+        })
     }
 
     /// Parses and validates a JSON profile document.
