@@ -7,7 +7,7 @@ HEARTBEAT at 1 Hz) with pymavlink, then times in the same run:
 (b) the same with ``recv_match(type=[...])`` for the messages the reader needs;
 (c) ``cbefore.sources.read_log(path)`` (Rust decoder ``cbefore-mavlink``; best of ``--repeat``);
 (c') ``read_log(path, decoder="pymavlink")`` (Python walk + pymavlink ``MAVLink.decode``);
-(d) replay: ``StreamMonitor.push_many`` over the result (cinego preset).
+(d) replay: ``cbefore.stream.run_stream`` over the result (cinego preset).
 
 ``--process FILE`` instead times whole processes, in pairs, ``--repeat`` times each (median
 wall time and peak RSS from ``/usr/bin/time``): ``cbefore replay FILE --preset cinego --layout
@@ -33,11 +33,10 @@ import time
 import warnings
 from pathlib import Path
 
-import cbefore
-from cbefore.commands.replay import push_chunked
 from cbefore.profiles import builtin_profile
 from cbefore.sources import read_log
 from cbefore.sources.mavlink import TlogWriter, load_dialect
+from cbefore.stream import run_stream
 
 
 def write(path: Path, minutes: float, rate: float) -> int:
@@ -191,11 +190,11 @@ def main() -> None:
         )
         prof = builtin_profile("cinego", layout="px4-quadx")
         t0 = time.perf_counter()
-        cols = push_chunked(cbefore.StreamMonitor(prof), lg.t_s, lg.rpm, lg.armed_at(lg.t_s))
+        res = run_stream(lg, prof)
         s_d = time.perf_counter() - t0
         print(
-            f"(d) StreamMonitor.push_many (chunked):  {lg.n_samples / s_d:>10,.0f} rows/s  "
-            f"({s_d:.2f} s, {len(cols['t'])} samples)"
+            f"(d) run_stream (chunked push_many):     {lg.n_samples / s_d:>10,.0f} rows/s  "
+            f"({s_d:.2f} s, {len(res)} samples)"
         )
 
 

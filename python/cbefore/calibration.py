@@ -6,10 +6,12 @@
 * LOC reference ``L_Ek``: data-driven from the ``E_k`` values at the labelled LOC moments of LOC
   flights: the values over the span of the LOC-sensitive (largest) detector window ending at
   the LOC label, i.e. what that detector sees when LOC happens; or, without LOC flights, the
-  paper's assumed uniform [0.9, 1.0].
+  paper's assumed uniform [0.9, 1.0] (``ASSUMED_LOC_RANGE``).
 
-``E_k`` is computed by the same streaming path the monitor uses (resampler + monitor), so a
-profile calibrated here matches what ``replay`` and the daemon compute.
+``E_k`` is computed by the one streaming path (:func:`cbefore.stream.run_stream`: the core's
+input cleaning, resampler, too-slow rule and monitor), so a profile calibrated here matches what
+``replay``, ``evaluate`` and the daemon compute. A flight the core refuses as too slow for the
+profile's rate raises TelemetryTooSlowError naming ``rate_hz``.
 """
 
 from __future__ import annotations
@@ -21,11 +23,18 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from cbefore._core import Profile, Reference, StreamMonitor
+from cbefore._core import (
+    ASSUMED_LOC_RANGE,
+    DEFAULT_MAX_ATOMS,
+    STATE_CODES,
+    Profile,
+    Reference,
+)
 from cbefore.errors import ConfigError, LogReadError, TelemetryTooSlowError
 from cbefore.labels import labels_for
 from cbefore.profiles import builtin_profile
 from cbefore.sources.base import RotorSpeedLog
+from cbefore.stream import run_stream
 
 __all__ = [
     "Calibration",
@@ -36,7 +45,9 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-_INACTIVE = 0
+_INACTIVE = STATE_CODES["inactive"]
+#: How reports and provenance name the assumed LOC reference.
+ASSUMED_LOC_TEXT = f"U[{ASSUMED_LOC_RANGE[0]}, {ASSUMED_LOC_RANGE[1]}]"
 
 
 @dataclass(frozen=True)
@@ -54,20 +65,18 @@ class EwsTrace:
 
 
 def ews_trace(log: RotorSpeedLog, profile: Profile, *, method: str = "linear") -> EwsTrace:
-    """Runs ``log`` through the streaming path of ``profile`` and returns its ``E_k``.
+    """Runs ``log`` through the one streaming path of ``profile`` and returns its ``E_k``.
 
-    Raises TelemetryTooSlowError when the log is slower than the profile's rate needs.
+    Raises TelemetryTooSlowError when the core refuses the log as too slow for the profile.
     """
-    sm = StreamMonitor(profile, method=method)
-    if 0 < log.measured_rate_hz < sm.required_rate_hz:
-        raise TelemetryTooSlowError(log.path, log.measured_rate_hz, sm.required_rate_hz)
-    armed = log.armed_at(log.t_s)
-    res = sm.push_many(log.t_s, log.rpm, armed)
-    if any(kind == "too_slow" for _, kind in res.events) and len(res) < 0.5 * log.n_samples:
-        raise TelemetryTooSlowError(
-            log.path, sm.measured_rate_hz or log.measured_rate_hz, sm.required_rate_hz
-        )
-    return EwsTrace(t_s=np.asarray(res.t), ews=np.asarray(res.ews), state=np.asarray(res.state))
+    try:
+        res = run_stream(log, profile, method=method)
+    except TelemetryTooSlowError as e:
+        raise e.with_hint(
+            f"calibrate at this rate (rate_hz={e.suggested_rate_hz} rescales the preset's "
+            "windows; slow telemetry is never upsampled)"
+        ) from None
+    return EwsTrace(t_s=res.t, ews=res.ews, state=res.state)
 
 
 @dataclass(frozen=True)
@@ -108,7 +117,7 @@ class Calibration:
             loc = (
                 f"data-driven, n={s.loc_n}, median {s.loc_median:.2f}"
                 if s.loc_n and s.loc_median is not None
-                else "assumed U[0.9, 1.0]"
+                else f"assumed {ASSUMED_LOC_TEXT}"
             )
             lines.append(
                 f"{s.label:<16} {s.nominal_n:>9} {s.nominal_median:>7.2f} "
@@ -152,7 +161,7 @@ def calibrate(
     threshold: float | None = None,
     idle_speed: float | None = None,
     settle_time_s: float | None = None,
-    max_atoms: int = 1000,
+    max_atoms: int = DEFAULT_MAX_ATOMS,
     loc_window_s: float | None = None,
     method: str = "linear",
     name: str | None = None,
@@ -245,7 +254,7 @@ def calibrate(
         + (
             f" and {len(used_loc)} LOC flight(s) (last {span:g} s before the label)"
             if used_loc
-            else "; LOC reference assumed U[0.9, 1.0]"
+            else f"; LOC reference assumed {ASSUMED_LOC_TEXT}"
         )
         + "; nominal flights: "
         + ", ".join(used_nom)

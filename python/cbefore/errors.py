@@ -54,11 +54,23 @@ class TelemetryTooSlowError(InputError):
     cbefore refuses it instead of raising false alarms.
     """
 
-    def __init__(self, source: object, measured_hz: float, required_hz: float) -> None:
+    def __init__(
+        self, source: object, measured_hz: float, required_hz: float, hint: str | None = None
+    ) -> None:
         self.source = str(source)
         self.measured_hz = measured_hz
         self.required_hz = required_hz
+        self.hint = hint or "use a profile made for this rate"
         super().__init__(
             f"{self.source}: rotor-speed telemetry at {measured_hz:.1f} Hz is too slow; "
-            f"the profile needs >= {required_hz:.1f} Hz (use a profile made for this rate)"
+            f"the profile needs >= {required_hz:.1f} Hz; {self.hint}"
         )
+
+    @property
+    def suggested_rate_hz(self) -> int:
+        """A whole rate to rescale a preset to for this telemetry (at least 1 Hz)."""
+        return max(1, round(self.measured_hz))
+
+    def with_hint(self, hint: str) -> TelemetryTooSlowError:
+        """The same error with the remedy ``hint`` (e.g. the command's own ``--rate`` option)."""
+        return TelemetryTooSlowError(self.source, self.measured_hz, self.required_hz, hint)

@@ -22,7 +22,8 @@ import numpy as np
 import numpy.typing as npt
 from matplotlib.figure import Figure
 
-from cbefore._core import Profile, RunResult
+from cbefore._core import Profile
+from cbefore.stream import MonitorColumns
 
 __all__ = [
     "close",
@@ -37,7 +38,7 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 
-def _first_warning(res: RunResult) -> tuple[float, float] | None:
+def _first_warning(res: MonitorColumns) -> tuple[float, float] | None:
     dt = np.asarray(res.dt_loc_s)
     idx = np.flatnonzero(np.isfinite(dt))
     if idx.size == 0:
@@ -47,7 +48,7 @@ def _first_warning(res: RunResult) -> tuple[float, float] | None:
 
 
 def plot_monitor_run(
-    res: RunResult,
+    res: MonitorColumns,
     profile: Profile,
     *,
     rpm: FloatArray,
@@ -177,7 +178,7 @@ def plot_ews_construction(
 
 
 def plot_detector_forecast(
-    res: RunResult,
+    res: MonitorColumns,
     profile: Profile,
     *,
     loc_time_s: float | None = None,

@@ -15,7 +15,7 @@ import math
 import os
 from pathlib import Path
 
-from cbefore._core import BUILTIN_LAYOUTS, Profile, Reference
+from cbefore._core import ASSUMED_LOC_RANGE, BUILTIN_LAYOUTS, MAX_PROFILE_BYTES, Profile, Reference
 from cbefore.errors import ConfigError, ProfileError
 
 __all__ = [
@@ -79,13 +79,14 @@ def builtin_profile(
         name=f"{preset} (assumed nominal, assumed LOC)",
         provenance=(
             "built-in: nominal N(mu, sigma) per signal matched to real Betaflight AC1 "
-            "median/p95; LOC U[0.9, 1.0] (paper's assumed distribution)"
+            f"median/p95; LOC U[{ASSUMED_LOC_RANGE[0]}, {ASSUMED_LOC_RANGE[1]}] "
+            "(paper's assumed distribution)"
         ),
     )
 
 
-#: Largest profile file read, bytes (the core enforces the same limit on the text).
-MAX_PROFILE_FILE_BYTES = 32 * 1024 * 1024
+#: Largest profile file read, bytes: the core's limit on the text.
+MAX_PROFILE_FILE_BYTES = MAX_PROFILE_BYTES
 
 
 def load_profile(path: str | os.PathLike[str]) -> Profile:

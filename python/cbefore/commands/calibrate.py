@@ -14,8 +14,9 @@ from typing import Any
 from tqdm import tqdm
 
 import cbefore
-from cbefore.calibration import calibrate
-from cbefore.errors import ConfigError
+from cbefore._core import DEFAULT_MAX_ATOMS
+from cbefore.calibration import ASSUMED_LOC_TEXT, calibrate
+from cbefore.errors import ConfigError, TelemetryTooSlowError
 from cbefore.profiles import save_profile
 from cbefore.sources import RotorSpeedLog, read_log
 
@@ -32,7 +33,8 @@ def register(subparsers: Any) -> None:
             "the nominal flights (while the activity gate says flying), and the LOC reference "
             "from the E_k values in the last detector-window span before the LOC label of each "
             "LOC flight (sidecar .labels.json or attitude > 90 deg), or the paper's assumed "
-            "U[0.9, 1.0] without LOC flights."
+            f"{ASSUMED_LOC_TEXT} without LOC flights. Telemetry slower than the profile's rate "
+            "needs is refused, never upsampled: --rate HZ rescales the preset's windows."
         ),
     )
     p.add_argument("nominal", nargs="+", metavar="NOMINAL_LOG", help="nominal flight logs")
@@ -52,7 +54,12 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--loc-window-s", type=float, help="LOC reference span before the label, s (default D_d)"
     )
-    p.add_argument("--max-atoms", type=int, default=1000, help="reference atoms (0: keep all)")
+    p.add_argument(
+        "--max-atoms",
+        type=int,
+        default=DEFAULT_MAX_ATOMS,
+        help=f"reference atoms (0: keep all; default {DEFAULT_MAX_ATOMS})",
+    )
     p.add_argument("--method", choices=("linear", "zoh"), default="linear", help="resampling")
     p.add_argument("--name", help="profile name")
     p.set_defaults(func=run)
@@ -93,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
             name=args.name,
             progress=progress,
         )
+    except TelemetryTooSlowError as e:
+        raise e.with_hint(
+            f"`--rate {e.suggested_rate_hz}` calibrates the preset's windows at this rate "
+            "(slow telemetry is never upsampled)"
+        ) from None
     finally:
         bar.close()
     out = Path(args.output)

@@ -6,7 +6,7 @@
    LOC flights (or the paper's assumed U[0.9, 1] with ``--loc-reference assumed``). Signals
    whose AC1 shows no critical slowing down before LOC in the calibration flights (LOC median
    not above the nominal 75th percentile) are left out of the stack, and the report says so.
-3. Runs the monitor on the unseen flights and prints a timeline (manoeuvre start, first
+3. Runs the unseen flights through the one streaming path (as replay) and prints a timeline (manoeuvre start, first
    forecast and its dt_LOC, "LOC now", LOC label) and writes a PNG per flight.
 """
 
@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from cbefore._core import Monitor, Profile, RunResult
+from cbefore._core import STATE_CODES, Profile
 from cbefore.calibration import Calibration, calibrate
 from cbefore.plots import close, plot_monitor_run
 from cbefore.profiles import save_profile
 from cbefore.sim import PLATFORMS, simulate
 from cbefore.sim.flight import Flight
+from cbefore.stream import StreamResult, run_stream
 
 __all__ = ["register", "run"]
 
@@ -49,12 +50,11 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _timeline(name: str, flight: Flight, res: RunResult) -> list[str]:
-    t = np.asarray(res.t)
-    dt = np.asarray(res.dt_loc_s)
-    state = np.asarray(res.state)
+def _timeline(name: str, flight: Flight, res: StreamResult) -> list[str]:
+    t, dt, state = res.t, res.dt_loc_s, res.state
     lines = [f"{name} flight ({flight.scenario}, seed {flight.seed}, {flight.duration_s:.2f} s):"]
-    active = np.flatnonzero(state >= 2)
+    filling = (STATE_CODES["inactive"], STATE_CODES["warming_up"])
+    active = np.flatnonzero(~np.isin(state, filling))
     if active.size:
         lines.append(f"  {t[active[0]]:6.2f} s  monitor ready (windows filled)")
     lines.append(f"  {flight.manoeuvre_start_s:6.2f} s  manoeuvre starts")
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     profile: Profile = cal.profile
     for name, scenario in (("unseen LOC", "yaw-loc"), ("unseen nominal", "nominal")):
         flight = simulate(scenario, args.platform, args.seed)
-        res = Monitor(profile).run(flight.rpm, flight.armed)
+        res = run_stream(flight.to_log(), profile)
         for line in _timeline(name, flight, res):
             print(line)
         png = out / f"demo-{scenario}.png"

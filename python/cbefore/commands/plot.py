@@ -25,7 +25,6 @@ import numpy as np
 from cbefore._core import rotor_speed_differences
 from cbefore.errors import ConfigError, LogReadError
 from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, load_flight_file
-from cbefore.evaluation.runner import run_profile
 from cbefore.plots import (
     close,
     plot_detector_forecast,
@@ -34,6 +33,7 @@ from cbefore.plots import (
     plot_reference_distributions,
 )
 from cbefore.profiles import load_profile
+from cbefore.stream import run_stream
 
 __all__ = ["read_performance_points", "register"]
 
@@ -108,7 +108,7 @@ def _run_ews(args: argparse.Namespace) -> int:
         raise ConfigError(f"--signal {args.signal}: the profile stacks {', '.join(names)}")
     k = names.index(args.signal)
     fl = _flight(args.log, args.log_index)
-    res = run_profile(fl.log, prof)
+    res = run_stream(fl.log, prof)
     raw = rotor_speed_differences(fl.log.rpm, prof.layout)[:, _SIGNALS.index(args.signal)]
     _, dw, aw = prof.ews_specs[k]
     fig = plot_ews_construction(
@@ -131,7 +131,7 @@ def _run_ews(args: argparse.Namespace) -> int:
 def _run_detectors(args: argparse.Namespace) -> int:
     prof = load_profile(args.profile)
     fl = _flight(args.log, args.log_index)
-    res = run_profile(fl.log, prof)
+    res = run_stream(fl.log, prof)
     fig = plot_detector_forecast(
         res,
         prof,

@@ -1,15 +1,16 @@
 """``cbefore replay``: run the monitor over a recorded flight log and summarise what it said.
 
-The log is read with :func:`cbefore.sources.read_log`, fed through
-:class:`cbefore.StreamMonitor` (resampling to the profile's rate) with ``push_many`` in chunks
-of :data:`CHUNK_ROWS` rows (bit-identical to a single call), and summarised: duration,
-telemetry rate, first warning and its dt_LOC, first "LOC now", the LOC label from attitude
-(paper eq. 1) and the lead time, resampler counters, degraded / too-slow time and data-quality
-issues. ``--json`` prints the summary as one JSON object, ``--events`` writes one JSON line per
-state change.
+The log is read with :func:`cbefore.sources.read_log` and run through the one streaming path,
+:func:`cbefore.stream.run_stream` (input cleaning, resampling to the profile's rate, the
+too-slow rule and the monitor, all in the core), then summarised: duration, telemetry rate,
+first warning and its dt_LOC, the number of warning episodes, first "LOC now", the LOC label
+from attitude (paper eq. 1) and the lead time, the input account (rows dropped, gaps, too-slow
+spells), time per state and per degraded reason, and data-quality issues. ``--json`` prints
+the summary as one JSON object, ``--events`` writes one JSON line per change of state or
+reason (:mod:`cbefore.events`, the daemon's schema).
 
-Telemetry slower than the profile needs is refused (exit 4), never upsampled: use ``--rate HZ``
-to rescale a preset's windows to the log's rate.
+A log mostly slower than the profile needs is refused (exit 4), never upsampled: use
+``--rate HZ`` to rescale a preset's windows to the log's rate.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import contextlib
 import json
 import math
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import IO, Any
 
@@ -27,30 +28,17 @@ import numpy as np
 import numpy.typing as npt
 
 import cbefore
+from cbefore._core import REASON_NAMES, STATE_CODES, STATE_NAMES
 from cbefore.errors import InputError, TelemetryTooSlowError
+from cbefore.events import StateEventBuilder, json_line
 from cbefore.profiles import profile_from_args
 from cbefore.sources import RotorSpeedLog, read_log
+from cbefore.stream import CHUNK_ROWS, StreamResult, onsets, run_stream
 
-__all__ = ["CHUNK_ROWS", "register", "replay_log", "run"]
+__all__ = ["register", "replay_log", "run"]
 
-#: Rows per ``push_many`` call (progress granularity; results do not depend on it).
-CHUNK_ROWS = 20_000
 #: A motor whose reading does not change for this long while others do is reported stuck, s.
 STUCK_S = 1.0
-STATE_FORECAST = cbefore.STATE_NAMES.index("forecast")
-STATE_LOC = cbefore.STATE_NAMES.index("loc")
-STATE_DEGRADED = cbefore.STATE_NAMES.index("degraded")
-
-
-class _TooSlow(TelemetryTooSlowError):
-    """TelemetryTooSlowError with the CLI's remedy appended."""
-
-    def __init__(self, source: object, measured_hz: float, required_hz: float, hint: str) -> None:
-        super().__init__(source, measured_hz, required_hz)
-        self.hint = hint
-
-    def __str__(self) -> str:
-        return f"{super().__str__()}; {self.hint}"
 
 
 def register(subparsers: Any) -> None:
@@ -80,7 +68,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--log-index", type=int, help="only this log of the file (0-based)")
     p.add_argument("--method", choices=("linear", "zoh"), default="linear", help="resampling")
     p.add_argument("--idle-rpm", type=float, help="with --preset: idle speed of the gate, RPM")
-    p.add_argument("--events", metavar="OUT.jsonl", help="write one JSON line per state change")
+    p.add_argument(
+        "--events", metavar="OUT.jsonl", help="write one JSON line per change of state or reason"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -89,86 +79,87 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _quality(log: RotorSpeedLog) -> tuple[npt.NDArray[np.bool_], list[str]]:
-    """Rows usable by the monitor and human-readable issues (NaN/negative/stuck RPM, time)."""
+def _stuck_motors(log: RotorSpeedLog) -> list[str]:
+    """A motor constant for > STUCK_S while another changes and it is spinning (a report:
+    the monitor still runs on it)."""
     rpm, t = log.rpm, log.t_s
-    issues: list[str] = []
-    nonfinite = ~np.all(np.isfinite(rpm), axis=1)
-    negative = np.any(rpm < 0, axis=1) & ~nonfinite
-    if nonfinite.any():
-        issues.append(f"{int(nonfinite.sum())} rows with NaN/inf RPM dropped")
-    if negative.any():
-        issues.append(
-            f"{int(negative.sum())} rows with negative RPM dropped (reverse rotation or corrupt)"
-        )
-    ok = ~(nonfinite | negative)
-    if t.size > 1:
-        back = int(np.sum(np.diff(t) < 0))
-        if back:
-            issues.append(f"time goes backwards {back} times (rows dropped by the resampler)")
-    # stuck: a motor constant for > STUCK_S while another motor changes and it is spinning
-    if ok.sum() > 2 and rpm.shape[1] > 1:
-        r, tt = rpm[ok], t[ok]
-        changes = np.diff(r, axis=0) != 0
-        anyother = changes.sum(axis=1)
-        for k in range(r.shape[1]):
-            same = ~changes[:, k] & (anyother > 0) & (r[1:, k] > 0)
-            if not same.any():
-                continue
-            # longest run of `same`
-            edges = np.diff(np.concatenate(([0], same.astype(np.int8), [0])))
-            starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-            dur = tt[ends] - tt[starts]
-            j = int(np.argmax(dur))
-            if dur[j] > STUCK_S:
-                issues.append(
-                    f"motor {k} stuck at {r[starts[j], k]:.0f} RPM for {dur[j]:.2f} s "
-                    f"from t={tt[starts[j]]:.2f} s while the others change"
-                )
-    return ok, issues
-
-
-def _concat(parts: list[dict[str, Any]]) -> dict[str, Any]:
-    if len(parts) == 1:
-        return parts[0]
-    out: dict[str, Any] = {}
-    for k in parts[0]:
-        if k == "events":
-            out[k] = [e for p in parts for e in p[k]]
-        else:
-            out[k] = np.concatenate([p[k] for p in parts])
+    if log.n_samples <= 2 or rpm.shape[1] <= 1:
+        return []
+    # NaN != x, so an unusable reading breaks a run instead of extending it
+    changes = np.diff(rpm, axis=0) != 0
+    anyother = changes.sum(axis=1)
+    out = []
+    for k in range(rpm.shape[1]):
+        same = ~changes[:, k] & (anyother > 0) & (rpm[1:, k] > 0)
+        if not same.any():
+            continue
+        edges = np.diff(np.concatenate(([0], same.astype(np.int8), [0])))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        dur = t[ends] - t[starts]
+        j = int(np.argmax(dur))
+        if dur[j] > STUCK_S:
+            out.append(
+                f"motor {k} stuck at {rpm[starts[j], k]:.0f} RPM for {dur[j]:.2f} s "
+                f"from t={t[starts[j]]:.2f} s while the others change"
+            )
     return out
 
 
-def push_chunked(
-    sm: cbefore.StreamMonitor,
-    t_s: npt.NDArray[np.float64],
-    rpm: npt.NDArray[np.float64],
-    armed: npt.NDArray[np.bool_] | None,
-    chunk_rows: int = CHUNK_ROWS,
-    progress: Any = None,
-) -> dict[str, Any]:
-    """Feeds the rows in chunks of ``chunk_rows``; returns the concatenated result columns."""
-    parts: list[dict[str, Any]] = []
-    n = t_s.shape[0]
-    for a in range(0, n, chunk_rows):
-        b = min(a + chunk_rows, n)
-        res = sm.push_many(
-            np.ascontiguousarray(t_s[a:b]),
-            np.ascontiguousarray(rpm[a:b]),
-            None if armed is None else np.ascontiguousarray(armed[a:b]),
+def _issues(log: RotorSpeedLog, res: StreamResult) -> list[str]:
+    """Human-readable data-quality issues, from the core's account of the input."""
+    st, ev = res.stats, res.event_counts()
+    issues: list[str] = []
+    if st["non_finite_rows"]:
+        issues.append(f"{st['non_finite_rows']} rows with NaN/inf RPM dropped")
+    if st["negative_rows"]:
+        issues.append(
+            f"{st['negative_rows']} rows with negative RPM dropped (reverse rotation or corrupt)"
         )
-        d: dict[str, Any] = dict(res.to_dict())
-        d["events"] = list(res.events)
-        parts.append(d)
-        if progress is not None:
-            progress.update(b - a)
-    return _concat(parts)
+    if st["out_of_order"]:
+        issues.append(
+            f"time goes backwards: {st['out_of_order']} out-of-order rows dropped by the resampler"
+        )
+    issues.extend(_stuck_motors(log))
+    if st["gaps"]:
+        issues.append(f"{st['gaps']} telemetry gaps (monitor restarted after each)")
+    if st["too_slow"]:
+        issues.append(
+            f"telemetry too slow in {ev.get('too_slow', 0)} spell(s): {st['too_slow']} samples "
+            "not monitored"
+        )
+    if ev.get("invalid_input"):
+        issues.append(f"{ev['invalid_input']} spell(s) of unusable rotor speeds (not monitored)")
+    return issues
 
 
-def _first(mask: npt.NDArray[np.bool_]) -> int | None:
-    idx = np.flatnonzero(mask)
-    return int(idx[0]) if idx.size else None
+def _changes(res: StreamResult) -> npt.NDArray[np.intp]:
+    """Rows where the (state, reason) pair changes (the first row included)."""
+    key = res.state.astype(np.int32) * 256 + res.reason
+    return np.flatnonzero(np.diff(key, prepend=-1) != 0)
+
+
+def _write_events(
+    out: IO[str], log: RotorSpeedLog, profile: cbefore.Profile, res: StreamResult
+) -> None:
+    """One record per change of (state, reason)."""
+    changes = _changes(res)
+    build = StateEventBuilder(profile)
+    for n, i in enumerate(changes):
+        ti = float(res.t[i])
+        prev = STATE_NAMES[int(res.state[changes[n - 1]])] if n else None
+        rec = build.record(
+            t=ti,
+            state=STATE_NAMES[int(res.state[i])],
+            reason=REASON_NAMES[int(res.reason[i])],
+            prev=prev,
+            dt_loc_s=float(res.dt_loc_s[i]),
+            window_probability=res.window_probability[i].tolist(),
+            posterior=res.posterior[i].tolist(),
+            ews=res.ews[i].tolist(),
+            health=None,
+            extra={"log_index": log.index, "t_log": log.to_log_time(ti)},
+        )
+        out.write(json_line(rec))
 
 
 def replay_log(
@@ -177,41 +168,28 @@ def replay_log(
     *,
     method: str = "linear",
     events_out: IO[str] | None = None,
-    progress: Any = None,
+    progress: Callable[[int], None] | None = None,
     rate_hint: bool = True,
 ) -> dict[str, Any]:
-    """Runs one log through a fresh StreamMonitor; returns its summary dict."""
-    sm = cbefore.StreamMonitor(profile, method=method)
-    required = float(sm.required_rate_hz)
-    measured = log.measured_rate_hz
-    if measured < required:
+    """Runs one log through :func:`~cbefore.stream.run_stream`; returns its summary dict.
+
+    ``rate_hint``: a refusal as too slow names ``--rate`` (the ``--preset`` remedy); without
+    it, calibrating a profile at the log's rate."""
+    try:
+        res = run_stream(log, profile, method=method, progress=progress)
+    except TelemetryTooSlowError as e:
         hint = (
-            f"with --preset, `--rate {math.floor(measured)}` rescales the preset's windows to "
+            f"with --preset, `--rate {e.suggested_rate_hz}` rescales the preset's windows to "
             "this rate (slow telemetry is never upsampled)"
             if rate_hint
             else "calibrate a profile at this rate"
         )
-        raise _TooSlow(f"{log.path} (log {log.index})", measured, required, hint)
-    if log.n_motors != profile.layout.motor_count:
-        raise InputError(
-            f"{log.path} (log {log.index}): the log has {log.n_motors} rotor speeds, layout "
-            f"`{profile.layout.name}` has {profile.layout.motor_count} motors"
-        )
-    ok, issues = _quality(log)
-    if not ok.any():
-        raise InputError(f"{log.path} (log {log.index}): no row has valid rotor speeds")
-    t_s = np.ascontiguousarray(log.t_s[ok])
-    rpm = np.ascontiguousarray(log.rpm[ok])
-    armed = log.armed_at(t_s)
-    cols = push_chunked(sm, t_s, rpm, armed, progress=progress)
-    t = cols["t"]
-    state = cols["state"]
-    dt_loc = cols["dt_loc_s"]
+        raise e.with_hint(hint) from None
     rate = float(profile.sample_rate_hz)
-    names = cbefore.STATE_NAMES
-    warn_i = _first((state == STATE_FORECAST) | (state == STATE_LOC))
-    loc_i = _first(cols["loc_now"].astype(bool) | (state == STATE_LOC))
+    t, state, dt_loc = res.t, res.state, res.dt_loc_s
     label = log.loc_time_s()
+    episodes = onsets(res.warning)
+    loc_rows = np.flatnonzero(res.loc_now | (state == STATE_CODES["loc"]))
 
     def at(i: int | None) -> dict[str, Any] | None:
         if i is None:
@@ -220,49 +198,21 @@ def replay_log(
         return {
             "t_s": ti,
             "t_log_s": log.to_log_time(ti),
-            "state": names[int(state[i])],
+            "state": STATE_NAMES[int(state[i])],
             "dt_loc_s": _finite_or_none(float(dt_loc[i])),
         }
 
-    first_warning = at(warn_i)
+    first_warning = at(int(episodes[0]) if episodes.size else None)
     lead = None
     if first_warning is not None and label is not None:
         lead = label - first_warning["t_s"]
-    changes = np.flatnonzero(np.diff(state.astype(np.int16), prepend=-1) != 0)
     if events_out is not None:
-        sigs = list(profile.signals)
-        wins = [int(w) for w in profile.detector_windows]
-        for i in changes:
-            ev = {
-                "log_index": log.index,
-                "t": float(t[i]),
-                "t_log": log.to_log_time(float(t[i])),
-                "state": names[int(state[i])],
-                "state_code": int(state[i]),
-                "dt_loc": _finite_or_none(float(dt_loc[i])),
-                "window_probability": {
-                    str(w): _finite_or_none(float(v))
-                    for w, v in zip(wins, cols["window_probability"][i], strict=True)
-                },
-                "posterior": {
-                    s: {
-                        str(w): _finite_or_none(float(v))
-                        for w, v in zip(wins, cols["posterior"][i][k], strict=True)
-                    }
-                    for k, s in enumerate(sigs)
-                },
-            }
-            events_out.write(json.dumps(ev, allow_nan=False) + "\n")
-    counts = np.bincount(state, minlength=len(names))
-    state_time = {names[k]: float(counts[k]) / rate for k in range(len(names))}
-    input_events: dict[str, int] = {}
-    for _, kind in cols["events"]:
-        input_events[kind] = input_events.get(kind, 0) + 1
-    stats = dict(sm.stats)
-    if stats.get("gaps"):
-        issues.append(f"{stats['gaps']} telemetry gaps (monitor restarted after each)")
-    if stats.get("too_slow"):
-        issues.append(f"{stats['too_slow']} too-slow spells (monitor degraded)")
+        _write_events(events_out, log, profile, res)
+    counts = np.bincount(state, minlength=len(STATE_NAMES))
+    state_time = {STATE_NAMES[k]: float(counts[k]) / rate for k in range(len(STATE_NAMES))}
+    degraded = state == STATE_CODES["degraded"]
+    by_reason = np.bincount(res.reason[degraded], minlength=len(REASON_NAMES))
+    issues = _issues(log, res)
     summary: dict[str, Any] = {
         "log_index": log.index,
         "format": log.format,
@@ -270,24 +220,25 @@ def replay_log(
         "n_motors": log.n_motors,
         "rows": log.n_samples,
         "duration_s": log.duration_s,
-        "measured_rate_hz": measured,
+        "measured_rate_hz": log.measured_rate_hz,
         "profile_rate_hz": rate,
-        "required_rate_hz": required,
+        "required_rate_hz": res.required_rate_hz,
         "time_source": log.meta.get("time_source"),
-        "processed_samples": len(t),
+        "processed_samples": len(res),
         "first_warning": first_warning,
-        "first_loc_now": at(loc_i),
+        "first_loc_now": at(int(loc_rows[0]) if loc_rows.size else None),
         "loc_label": (None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}),
         "attitude_available": log.attitude is not None,
         "lead_time_s": lead,
-        "warnings": int(
-            np.sum(np.diff((state == STATE_FORECAST) | (state == STATE_LOC), prepend=False) > 0)
-        ),
-        "state_changes": len(changes),
+        "warnings": int(episodes.size),
+        "state_changes": int(_changes(res).size),
         "state_time_s": state_time,
         "degraded_s": state_time["degraded"],
-        "resampler": stats,
-        "input_events": input_events,
+        "degraded_reason_s": {
+            REASON_NAMES[k]: float(n) / rate for k, n in enumerate(by_reason) if n
+        },
+        "resampler": dict(res.stats),
+        "input_events": res.event_counts(),
         "issues": issues,
         "degraded": bool(issues) or state_time["degraded"] > 0,
         "meta": {k: v for k, v in log.meta.items() if _jsonable(v)},
@@ -327,7 +278,8 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         if fw is not None:
             dt = fw["dt_loc_s"]
             w += f" [{fw['state']}, dt_LOC {dt:.2f} s]" if dt is not None else f" [{fw['state']}]"
-        out.append(f"  first warning:  {w}   ({s['warnings']} warnings)")
+        n = s["warnings"]
+        out.append(f"  first warning:  {w}   ({n} warning episode{'s' if n != 1 else ''})")
         out.append(f"  first LOC now:  {_fmt_t(s['first_loc_now'], tl)}")
         if s["attitude_available"]:
             out.append(f"  LOC label (|roll| or |pitch| > 90 deg): {_fmt_t(s['loc_label'], tl)}")
@@ -339,8 +291,11 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         out.append(
             f"  resampler: {r.get('accepted', 0)} accepted, {r.get('duplicates', 0)} duplicates, "
             f"{r.get('out_of_order', 0)} out of order, {r.get('gaps', 0)} gaps, "
-            f"{r.get('too_slow', 0)} too slow; degraded {s['degraded_s']:.2f} s"
+            f"{r.get('too_slow', 0)} too slow; {r.get('non_finite_rows', 0)} non-finite and "
+            f"{r.get('negative_rows', 0)} negative rows dropped"
         )
+        why = ", ".join(f"{k} {v:.2f} s" for k, v in s["degraded_reason_s"].items())
+        out.append(f"  degraded {s['degraded_s']:.2f} s" + (f" ({why})" if why else ""))
         for issue in s["issues"]:
             out.append(f"  DEGRADED: {issue}")
     return "\n".join(out)
@@ -375,7 +330,7 @@ def run(args: argparse.Namespace) -> int:
                     profile,
                     method=args.method,
                     events_out=ev_fh,
-                    progress=bar,
+                    progress=bar.update,
                     rate_hint=bool(args.preset),
                 )
             )

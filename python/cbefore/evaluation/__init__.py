@@ -38,7 +38,6 @@ from cbefore.evaluation.runner import (
     evaluate,
     evaluate_file,
     provenance_overlap,
-    run_profile,
 )
 
 __all__ = [
@@ -62,7 +61,6 @@ __all__ = [
     "flights_overview",
     "load_flight_file",
     "provenance_overlap",
-    "run_profile",
     "single_window_warnings",
     "summarise",
     "table_markdown",

@@ -4,10 +4,10 @@
   becomes finite (a forecast or LOC-now is issued), with the dt_LOC issued then.
 * :func:`single_window_warnings`: one Bayesian detector without the cascade: the largest
   (LOC-sensitive) window's stacked posterior ``window_probability[:, -1] >= lambda``.
-* :func:`ac1_prior_warnings`: the paper's prior alone, no Bayesian update:
-  ``P(L) = median of the non-negative E_k`` over the last ``D`` rows (``D`` = the largest
-  window), 0 when none is non-negative, stacked (mean) over the K signals, ``>= lambda``.
-  A signal with fewer than half of its window finite has no prior (as the core's detectors).
+* :func:`ac1_prior_warnings`: the paper's prior alone, no Bayesian update: the core's prior
+  ``P(L)`` of the largest window's detectors (median of the window's non-negative ``E_k``, 0
+  when none is non-negative; undefined where the detector has no output), stacked (mean) over
+  the K signals, ``>= lambda``.
 * :func:`attitude_warnings`: a PX4 FailureDetector-style attitude check: ``|roll|`` or
   ``|pitch|`` above ``limit_deg`` (PX4 ``FD_FAIL_R``/``FD_FAIL_P``, default 60 deg) held for
   ``trigger_s`` (``FD_FAIL_R_TTRI``/``FD_FAIL_P_TTRI``, default 0.1 s). It fires at large
@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from numpy.lib.stride_tricks import sliding_window_view
 
-from cbefore._core import Profile, RunResult
+from cbefore._core import STATE_CODES, Profile
+from cbefore.errors import ConfigError
 from cbefore.evaluation.metrics import Warnings
+from cbefore.stream import MonitorColumns, onsets
 
 __all__ = [
     "ATTITUDE_LIMIT_DEG",
@@ -44,17 +45,8 @@ BoolArray = npt.NDArray[np.bool_]
 ATTITUDE_LIMIT_DEG = 60.0
 ATTITUDE_TRIGGER_S = 0.1
 
-_READY = 2  # state codes >= 2: nominal, forecast, loc (windows filled, gate open)
-_DEGRADED = 5
-
-
-def onsets(cond: BoolArray) -> npt.NDArray[np.intp]:
-    """Indices where ``cond`` becomes True (index 0 when it starts True)."""
-    c = np.asarray(cond, dtype=bool)
-    if c.size == 0:
-        return np.empty(0, dtype=np.intp)
-    prev = np.concatenate(([False], c[:-1]))
-    return np.flatnonzero(c & ~prev)
+#: States whose windows are filled and gate open (no degraded sample).
+_READY = (STATE_CODES["nominal"], STATE_CODES["forecast"], STATE_CODES["loc"])
 
 
 def persistent_onsets(t: FloatArray, cond: BoolArray, hold_s: float) -> FloatArray:
@@ -74,7 +66,7 @@ def persistent_onsets(t: FloatArray, cond: BoolArray, hold_s: float) -> FloatArr
     return np.asarray(out, dtype=np.float64)
 
 
-def cascade_warnings(res: RunResult) -> Warnings:
+def cascade_warnings(res: MonitorColumns) -> Warnings:
     """Warnings of the monitor itself."""
     dt = np.asarray(res.dt_loc_s)
     t = np.asarray(res.t)
@@ -82,12 +74,11 @@ def cascade_warnings(res: RunResult) -> Warnings:
     return Warnings(t_onset=t[idx], dt_onset=dt[idx])
 
 
-def _ready(res: RunResult) -> BoolArray:
-    st = np.asarray(res.state)
-    return np.asarray((st >= _READY) & (st != _DEGRADED))
+def _ready(res: MonitorColumns) -> BoolArray:
+    return np.isin(np.asarray(res.state), _READY)
 
 
-def single_window_warnings(res: RunResult, profile: Profile) -> Warnings:
+def single_window_warnings(res: MonitorColumns, profile: Profile) -> Warnings:
     """Largest window's stacked posterior at or above lambda."""
     wp = np.asarray(res.window_probability)
     t = np.asarray(res.t)
@@ -98,37 +89,25 @@ def single_window_warnings(res: RunResult, profile: Profile) -> Warnings:
     return Warnings.of(t[onsets(cond)].tolist())
 
 
-def ac1_prior(ews: FloatArray, window: int) -> FloatArray:
-    """Stacked prior ``P(L)`` per row (NaN until each signal has >= window/2 finite values
-    in its last ``window`` rows)."""
-    e = np.asarray(ews, dtype=np.float64)
-    if e.ndim == 1:
-        e = e[:, None]
-    n, k = e.shape
-    out = np.full(n, np.nan)
-    if n < window or window < 1:
-        return out
-    priors = np.empty((n - window + 1, k))
-    for j in range(k):
-        v = sliding_window_view(e[:, j], window)
-        finite = np.isfinite(v)
-        # median of the non-negative values per row: sort with the others (NaN) last
-        srt = np.sort(np.where(finite & (v >= 0), v, np.nan), axis=1)
-        m = np.sum(np.isfinite(srt), axis=1)
-        rows = np.arange(srt.shape[0])
-        lo = srt[rows, np.maximum(m - 1, 0) // 2]
-        hi = srt[rows, np.minimum(m // 2, window - 1)]
-        med = np.where(m > 0, 0.5 * (lo + hi), 0.0)
-        med[finite.sum(axis=1) < window / 2] = np.nan
-        priors[:, j] = med
-    out[window - 1 :] = priors.mean(axis=1)
-    return out
+def ac1_prior(res: MonitorColumns, window_index: int = -1) -> FloatArray:
+    """Stacked prior ``P(L)`` per row of the detectors of one window (default the largest):
+    the mean over the K signals of the core's prior, NaN where any signal has none."""
+    prior = np.asarray(res.prior)
+    if prior.ndim != 3 or prior.shape[0] == 0:
+        return np.full(prior.shape[0] if prior.ndim else 0, np.nan)
+    return np.asarray(prior[:, :, window_index].mean(axis=1))
 
 
-def ac1_prior_warnings(res: RunResult, profile: Profile, window: int | None = None) -> Warnings:
-    """The AC1 prior alone at or above lambda (window: the largest detector window)."""
-    d = window or profile.detector_windows[-1]
-    prior = ac1_prior(np.asarray(res.ews), d)
+def ac1_prior_warnings(
+    res: MonitorColumns, profile: Profile, window: int | None = None
+) -> Warnings:
+    """The AC1 prior alone at or above lambda (window: one of the profile's detector windows,
+    default the largest)."""
+    windows = list(profile.detector_windows)
+    d = window if window is not None else windows[-1]
+    if d not in windows:
+        raise ConfigError(f"window {d} is not a detector window of the profile ({windows})")
+    prior = ac1_prior(res, windows.index(d))
     t = np.asarray(res.t)
     cond = np.isfinite(prior) & (prior >= profile.threshold) & _ready(res)
     return Warnings.of(t[onsets(cond)].tolist())

@@ -1,5 +1,6 @@
-"""Runs detectors over a data set: every flight through the streaming path of each profile
-(the same path ``replay`` and the daemon use), then :func:`~cbefore.evaluation.metrics.classify`.
+"""Runs detectors over a data set: every flight through the one streaming path of each
+profile (:func:`cbefore.stream.run_stream`, as ``replay`` and ``calibrate``; the daemon feeds
+the same ``StreamMonitor`` live), then :func:`~cbefore.evaluation.metrics.classify`.
 
 Methods (rows of the table), per profile ``P`` given:
 
@@ -12,15 +13,13 @@ Flights run in parallel worker processes (``jobs``); the result is the same for 
 
 from __future__ import annotations
 
-import multiprocessing
 import re
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cbefore._core import Profile, RunResult, StreamMonitor
-from cbefore.errors import CbeforeError, InputError, LogReadError, TelemetryTooSlowError
+from cbefore._core import Profile
+from cbefore.errors import CbeforeError, LogReadError
 from cbefore.evaluation.baselines import (
     ATTITUDE_LIMIT_DEG,
     ATTITUDE_TRIGGER_S,
@@ -37,7 +36,8 @@ from cbefore.evaluation.metrics import (
     classify,
     summarise,
 )
-from cbefore.sources import RotorSpeedLog
+from cbefore.evaluation.scheduler import map_tasks
+from cbefore.stream import run_stream
 
 __all__ = [
     "EvalConfig",
@@ -47,7 +47,6 @@ __all__ = [
     "evaluate_file",
     "method_names",
     "provenance_overlap",
-    "run_profile",
 ]
 
 
@@ -102,18 +101,6 @@ def method_names(cfg: EvalConfig) -> list[str]:
 
 def _attitude_name(cfg: EvalConfig) -> str:
     return f"attitude > {cfg.attitude_limit_deg:g} deg for {cfg.attitude_trigger_s:g} s"
-
-
-def run_profile(log: RotorSpeedLog, profile: Profile, resample: str = "linear") -> RunResult:
-    """``log`` through the streaming path of ``profile``. Raises TelemetryTooSlowError when
-    the telemetry is too slow for the profile (same rule as calibration)."""
-    sm = StreamMonitor(profile, method=resample)
-    res = sm.push_many(log.t_s, log.rpm, log.armed_at(log.t_s))
-    if any(kind == "too_slow" for _, kind in res.events) and len(res) < 0.5 * log.n_samples:
-        raise TelemetryTooSlowError(
-            log.path, sm.measured_rate_hz or log.measured_rate_hz, sm.required_rate_hz
-        )
-    return res
 
 
 def _skip(fl: LoadedFlight, method: str, why: str) -> FlightOutcome:
@@ -187,8 +174,8 @@ def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
                 d = prof.detector_windows[-1]
                 rows += [f"single window D={d} [{label}]", f"AC1 prior D={d} [{label}]"]
             try:
-                res = run_profile(fl.log, prof, cfg.resample)
-            except (InputError, CbeforeError) as e:
+                res = run_stream(fl.log, prof, method=cfg.resample)
+            except CbeforeError as e:
                 out.notes.append(f"skipped {fl.name} for [{label}]: {e}")
                 out.outcomes.extend(_skip(fl, r, str(e)) for r in rows)
                 continue
@@ -261,19 +248,7 @@ def evaluate(
 ) -> Evaluation:
     """Evaluates every flight of ``dataset`` (folder, manifest or specs)."""
     specs = find_flights(dataset) if isinstance(dataset, str | Path) else list(dataset)
-    results: list[FileResult] = []
-    if jobs <= 1 or len(specs) <= 1:
-        for s in specs:
-            results.append(evaluate_file(s, cfg))
-            if progress:
-                progress(1)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            for r in pool.map(_evaluate_file_job, [(s, cfg) for s in specs]):
-                results.append(r)
-                if progress:
-                    progress(1)
+    results = map_tasks(_evaluate_file_job, [(s, cfg) for s in specs], jobs=jobs, progress=progress)
     outcomes = [o for r in results for o in r.outcomes]
     flights = [f for r in results for f in r.flights]
     notes = [n for r in results for n in r.notes]

@@ -4,7 +4,7 @@ A grid point is (signals, detrend window, AC1 window, detector windows, lambda).
 (signals, detrend, AC1, windows) task the E_k references are built from the calibration
 flights by the same rule as :func:`cbefore.calibration.calibrate` (nominal: every finite E_k
 while the gate is open; LOC, data-driven: the E_k over the largest window's span ending at
-the LOC label; or assumed U[0.9, 1.0]), then every lambda of the grid is scored on the
+the LOC label; or the assumed ``ASSUMED_LOC_RANGE``), then every lambda of the grid is scored on the
 evaluation flights with the full cascade (Table 4 metrics).
 
 Ranking objective (:class:`Objective`): grid points whose SysID FP rate and early FP rate
@@ -12,31 +12,29 @@ are within the limits come first; then higher TP rate, then longer median lead t
 smaller |mean forecast error|. Infeasible points follow, ordered by their excess over the
 limits, then the same keys.
 
-Tasks run on local worker processes, or on Dask distributed (``scheduler="local-dask"``
-starts a loopback-only ``LocalCluster``; ``tcp://host:port`` connects to a running one, whose
-workers must see the flight files at the same paths).
+Tasks run where :mod:`cbefore.evaluation.scheduler` puts them: local worker processes, or Dask
+distributed (``scheduler="local-dask"`` or ``tcp://host:port``).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from cbefore._core import Profile, Reference
+from cbefore._core import DEFAULT_MAX_ATOMS, Profile, Reference
 from cbefore.calibration import calibrate
 from cbefore.errors import CbeforeError, ConfigError
 from cbefore.evaluation.baselines import cascade_warnings
 from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, load_flight_file
 from cbefore.evaluation.metrics import FlightOutcome, classify, summarise
-from cbefore.evaluation.runner import run_profile
+from cbefore.evaluation.scheduler import map_tasks
+from cbefore.stream import run_stream
 
 __all__ = [
     "Grid",
@@ -90,7 +88,7 @@ class SweepTask:
     calibration: tuple[FlightSpec, ...]
     evaluation: tuple[FlightSpec, ...]
     loc_reference: str = "data"  # data | assumed
-    max_atoms: int = 1000
+    max_atoms: int = DEFAULT_MAX_ATOMS
 
     def profile_kwargs(self, threshold: float | None) -> dict[str, Any]:
         """The configuration keywords that ``Profile.from_preset`` and ``calibrate`` share."""
@@ -252,7 +250,7 @@ def run_task(task: SweepTask) -> list[SweepRow]:
         outcomes: list[FlightOutcome] = []
         for fl in ev:
             try:
-                res = run_profile(fl.log, prof)
+                res = run_stream(fl.log, prof)
             except CbeforeError as e:
                 outcomes.append(
                     FlightOutcome(fl.name, "sweep", fl.category, "skipped", note=str(e))
@@ -282,7 +280,7 @@ def make_tasks(
     evaluation: Sequence[FlightSpec],
     rate_hz: float | None = None,
     loc_reference: str = "data",
-    max_atoms: int = 1000,
+    max_atoms: int = DEFAULT_MAX_ATOMS,
 ) -> list[SweepTask]:
     """One task per (signals, detrend, AC1, windows); validates every grid point up front."""
     if loc_reference not in ("data", "assumed"):
@@ -331,41 +329,6 @@ def rank(rows: Sequence[SweepRow], objective: Objective) -> list[SweepRow]:
     return out
 
 
-@dataclass
-class _Dask:
-    client: Any
-    cluster: Any = None
-
-    def close(self) -> None:
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-
-
-def _dask(scheduler: str, jobs: int) -> _Dask:
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError as e:  # pragma: no cover - dependency declared in pyproject
-        raise ConfigError(
-            f"--scheduler {scheduler} needs Dask distributed: pip install 'dask[distributed]'"
-        ) from e
-    if scheduler == "local-dask":
-        cluster = LocalCluster(  # type: ignore[no-untyped-call]
-            n_workers=max(1, jobs),
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
-        return _Dask(client=Client(cluster), cluster=cluster)  # type: ignore[no-untyped-call]
-    if scheduler.startswith(("tcp://", "tls://")):
-        try:
-            return _Dask(client=Client(scheduler, timeout="10s"))  # type: ignore[no-untyped-call]
-        except OSError as e:
-            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {e}") from e
-    raise ConfigError(f"scheduler {scheduler!r}; allowed: processes, local-dask, tcp://host:port")
-
-
 def sweep(
     tasks: Sequence[SweepTask],
     *,
@@ -374,35 +337,8 @@ def sweep(
     jobs: int = 1,
     progress: Callable[[int], None] | None = None,
 ) -> list[SweepRow]:
-    """Runs every task and returns the ranked rows."""
-    rows: list[SweepRow] = []
-    if scheduler == "processes":
-        if jobs <= 1 or len(tasks) <= 1:
-            for t in tasks:
-                rows.extend(run_task(t))
-                if progress:
-                    progress(1)
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-                for r in pool.map(run_task, tasks):
-                    rows.extend(r)
-                    if progress:
-                        progress(1)
-    else:
-        from distributed import as_completed
-
-        dk = _dask(scheduler, jobs)
-        try:
-            futures = dk.client.map(run_task, list(tasks), pure=False)
-            done: dict[int, list[SweepRow]] = {}
-            index = {f.key: i for i, f in enumerate(futures)}
-            for fut in as_completed(futures):  # type: ignore[no-untyped-call]
-                done[index[fut.key]] = fut.result()
-                if progress:
-                    progress(1)
-            for i in range(len(futures)):
-                rows.extend(done[i])
-        finally:
-            dk.close()
+    """Runs every task (on ``scheduler``, :mod:`cbefore.evaluation.scheduler`) and returns the
+    ranked rows."""
+    per_task = map_tasks(run_task, tasks, scheduler=scheduler, jobs=jobs, progress=progress)
+    rows = [r for rs in per_task for r in rs]
     return rank(rows, objective or Objective())
