@@ -106,7 +106,8 @@ pub enum LogVerdict {
     Usable,
     /// More than [`MAX_TOO_SLOW_FRACTION`] of the samples used arrived while too slow.
     TooSlow {
-        /// Mean input rate over the too-slow samples, Hz.
+        /// Mean input rate over the too-slow samples (intervals across gaps left out, unless
+        /// every interval is one), Hz.
         rate_hz: f64,
         /// The rate the profile needs (`min_rate_fraction * rate_hz`), Hz.
         required_hz: f64,
@@ -155,8 +156,9 @@ pub struct StreamMonitor {
     valid_t: Option<f64>,
     /// A gap was reported by `tick` and no valid row came since.
     gap_reported: bool,
-    slow_intervals: u64,
-    slow_span_s: f64,
+    /// Too-slow samples and the time since their predecessors: `[normal, after a gap]`.
+    slow_intervals: [u64; 2],
+    slow_span_s: [f64; 2],
 }
 
 impl StreamMonitor {
@@ -174,8 +176,8 @@ impl StreamMonitor {
             events: Events::EMPTY,
             valid_t: None,
             gap_reported: false,
-            slow_intervals: 0,
-            slow_span_s: 0.0,
+            slow_intervals: [0; 2],
+            slow_span_s: [0.0; 2],
         })
     }
 
@@ -244,8 +246,11 @@ impl StreamMonitor {
             return LogVerdict::NoValidRows;
         }
         if s.too_slow as f64 > MAX_TOO_SLOW_FRACTION * s.accepted as f64 {
-            let rate_hz = if self.slow_span_s > 0.0 {
-                self.slow_intervals as f64 / self.slow_span_s
+            // The intervals between too-slow samples; those across gaps only when there are
+            // no others (a stream slower than 1 / max_gap_s), so a hole does not lower it.
+            let k = usize::from(self.slow_intervals[0] == 0);
+            let rate_hz = if self.slow_span_s[k] > 0.0 {
+                self.slow_intervals[k] as f64 / self.slow_span_s[k]
             } else {
                 self.resampler.limiting_rate_hz().unwrap_or(f64::NAN)
             };
@@ -316,8 +321,9 @@ impl StreamMonitor {
         let outcome = outcome?;
         if self.resampler.stats().too_slow > slow_before {
             if let Some(t0) = t_prev {
-                self.slow_intervals += 1;
-                self.slow_span_s += t_s - t0;
+                let k = usize::from(outcome == PushOutcome::Gap);
+                self.slow_intervals[k] += 1;
+                self.slow_span_s[k] += t_s - t0;
             }
         }
         if matches!(outcome, PushOutcome::Duplicate | PushOutcome::OutOfOrder) {
