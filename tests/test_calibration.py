@@ -94,8 +94,26 @@ def test_calibration_errors_are_typed(flights):
 @pytest.mark.skipif(not (SHARED / "real").is_dir(), reason="shared real logs not present")
 def test_too_slow_telemetry_is_refused():
     log = read_log(SHARED / "real" / "px4-sitl-hexa-sample_px4_events.ulg")[0]
-    with pytest.raises(TelemetryTooSlowError):
+    with pytest.raises(TelemetryTooSlowError, match="rate_hz=4 "):
         calibrate([log], preset="cinego", layout="px4-hexax")
+
+
+SITL_200HZ = SHARED / "sitl" / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+
+
+@pytest.mark.skipif(not SITL_200HZ.is_file(), reason="shared SITL logs not present")
+def test_calibrate_cli_names_its_own_rate_option(tmp_path):
+    """200 Hz ArduPilot telemetry with the 500 Hz preset: refused (exit 4) with calibrate's
+    own ``--rate`` as the remedy; with it, the profile is written."""
+    base = [sys.executable, "-m", "cbefore", "calibrate", str(SITL_200HZ), "--preset", "cinego"]
+    base += ["--layout", "ardupilot-quadx", "-o", str(tmp_path / "p.json")]
+    r = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 4, r.stderr
+    assert "too slow" in r.stderr and "`--rate 200` calibrates" in r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+    r = subprocess.run([*base, "--rate", "200"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert load_profile(tmp_path / "p.json").sample_rate_hz == 200.0
 
 
 def test_labels_from_sidecar_and_attitude(tmp_path, flights):

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import cbefore
 from cbefore.cli import main
 from cbefore.errors import ConfigError
 from cbefore.evaluation import (
@@ -168,24 +169,41 @@ def test_attitude_baseline() -> None:
     assert attitude_warnings(None) is None
 
 
-def test_ac1_prior_hand_computed() -> None:
-    e = np.array(
+def test_ac1_prior_stacks_the_cores_prior_of_one_window() -> None:
+    nan = math.nan
+    # (N=3, K=2, d=2): the mean over the signals; NaN where one has no prior (row 0, window 0)
+    prior = np.array(
         [
-            [0.2, 0.5],
-            [-0.5, -0.1],
-            [0.9, -0.2],
-            [0.8, -0.3],
-            [np.nan, 0.7],
+            [[0.2, 0.4], [nan, 0.6]],
+            [[0.8, 0.9], [0.6, 0.7]],
+            [[0.0, 1.0], [0.0, 0.5]],
         ]
     )
-    p = ac1_prior(e, 4)
-    assert np.isnan(p[:3]).all()
-    # rows 0..3: signal 0 non-negative {0.2, 0.9, 0.8} -> 0.8; signal 1 {0.5} -> 0.5
-    assert p[3] == pytest.approx((0.8 + 0.5) / 2)
-    # rows 1..4: signal 0 {0.9, 0.8} (3 finite of 4) -> 0.85; signal 1 {0.7} -> 0.7
-    assert p[4] == pytest.approx((0.85 + 0.7) / 2)
-    neg = ac1_prior(np.array([[-0.1], [-0.2], [-0.3]]), 3)
-    assert neg[2] == 0.0  # no non-negative value -> prior 0
+    res = SimpleNamespace(prior=prior)
+    assert ac1_prior(res).tolist() == pytest.approx([0.5, 0.8, 0.75])
+    small = ac1_prior(res, 0)
+    assert math.isnan(small[0]) and small[1:].tolist() == pytest.approx([0.7, 0.0])
+
+
+def test_ac1_prior_is_the_median_of_non_negative_ews_over_the_window() -> None:
+    """The core's prior against numpy: the median of the non-negative E_k of the last D rows
+    (0 when none), where the detector has an output."""
+    prof = builtin_profile("cinego", layout="betaflight-quadx", settle_time_s=0.0)
+    rng = np.random.default_rng(3)
+    rpm = 12_000 + np.cumsum(rng.normal(0, 30, (3000, 4)), axis=0)
+    res = cbefore.Monitor(prof).run(rpm)
+    d = prof.detector_windows[-1]
+    e = np.asarray(res.ews)
+    prior = ac1_prior(res)
+    defined = np.flatnonzero(np.isfinite(prior))
+    assert defined.size > 1000
+    for i in defined[::97]:
+        meds = []
+        for k in range(e.shape[1]):
+            w = e[i - d + 1 : i + 1, k]
+            w = w[np.isfinite(w) & (w >= 0)]
+            meds.append(float(np.median(w)) if w.size else 0.0)
+        assert prior[i] == pytest.approx(np.mean(meds), abs=1e-12)
 
 
 def test_cascade_warnings_rising_edges_of_issued_forecasts() -> None:

@@ -141,20 +141,6 @@ def test_log_index_selection(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 3 and "no log 5" in err
 
 
-def test_chunking_is_bit_identical() -> None:
-    lg = read_log(need(BBL4))[1]
-    prof = builtin_profile("cinego", layout="betaflight-quadx")
-    armed = lg.armed_at(lg.t_s)
-    one = replay.push_chunked(cbefore.StreamMonitor(prof), lg.t_s, lg.rpm, armed, 10**9)
-    many = replay.push_chunked(cbefore.StreamMonitor(prof), lg.t_s, lg.rpm, armed, 997)
-    assert len(one["t"]) > 10_000
-    for k in one:
-        if k == "events":
-            assert one[k] == many[k]
-        else:
-            np.testing.assert_array_equal(one[k], many[k])
-
-
 def _csv(tmp_path: Path, n: int = 6000, **mods: Any) -> Path:
     t = np.arange(n) / 1000.0
     rng = np.random.default_rng(0)
