@@ -549,3 +549,64 @@ def test_samples_seen_counts_every_step():
     assert m.samples_seen == 0
     m.step([1.0] * 4)  # settling: inactive
     assert m.samples_seen == 1
+
+
+def test_state_and_reason_codes_come_from_the_core():
+    # pinned: the daemon sends the state code as HEARTBEAT custom_mode
+    assert cbefore.STATE_NAMES == ("inactive", "warming_up", "nominal", "forecast", "loc",
+                                   "degraded")  # fmt: skip
+    assert all(cbefore.STATE_CODES[n] == i for i, n in enumerate(cbefore.STATE_NAMES))
+    assert all(cbefore.REASON_CODES[n] == i for i, n in enumerate(cbefore.REASON_NAMES))
+    assert set(cbefore._core.REASON_DESCRIPTIONS) == set(cbefore.REASON_NAMES)
+    assert cbefore.REASON_NAMES[:1] == ("none",) and "flat_signal" in cbefore.REASON_NAMES
+    assert cbefore._core.ASSUMED_LOC_RANGE == (0.9, 1.0)
+    assert cbefore._core.DEFAULT_MAX_ATOMS == 1000
+
+
+def test_reasons_and_prior_in_step_and_run_outputs():
+    prof = small_profile()
+    rng = np.random.default_rng(5)
+    noisy = 12_000 + rng.normal(0, 100, (400, 4))
+    flat = np.repeat(12_000 + 18.0 * rng.integers(0, 3, (300, 1)), 4, axis=1)  # equal motors
+    rpm = np.vstack([noisy, flat])
+    res = cbefore.Monitor(prof).run(rpm)
+    m = cbefore.Monitor(prof)
+    for i, row in enumerate(rpm):
+        s = m.step(row.tolist())
+        assert (s.reason_code, s.reason) == (res.reason[i], cbefore.REASON_NAMES[res.reason[i]])
+        np.testing.assert_array_equal(s.prior, res.prior[i])
+    names = np.asarray(cbefore.REASON_NAMES)[res.reason]
+    states = np.asarray(cbefore.STATE_NAMES)[res.state]
+    assert (names[states == "nominal"] == "none").all() and (states[:400] == "nominal").any()
+    degraded = set(names[states == "degraded"])
+    assert degraded == {"flat_signal"}, degraded  # not a gap, not a lost detector
+    assert res.prior.shape == res.posterior.shape
+    assert (np.isnan(res.prior) == np.isnan(res.posterior)).all()
+
+
+def test_stream_drops_unusable_rows_and_reports_status():
+    prof = small_profile()
+    sm = cbefore.StreamMonitor(prof)
+    assert sm.status == ("inactive", "no_data") and sm.health == "no_data"
+    t = 0.0
+    for k in range(300):
+        t = k / 500.0
+        row = [12_000.0 + (k * 37 % 200), 12_100.0, 11_900.0 + (k * 11 % 90), 12_050.0]
+        if k % 50 == 7:
+            row[1] = float("nan")
+        if k % 50 == 9:
+            row[2] = -1.0
+        out, outcome = sm.push(t, row, True)
+        assert (outcome == "invalid") == (k % 50 in (7, 9))
+        assert outcome != "invalid" or out == []
+    st = sm.stats
+    assert (st["non_finite_rows"], st["negative_rows"], st["accepted"]) == (6, 6, 288)
+    assert sm.status[0] in cbefore.STATE_NAMES and sm.verdict().kind == "usable"
+    assert sm.tick(t + 0.2) and sm.events == ["gap"] and sm.status == ("degraded", "gap")
+    # resampler keywords default to the core's values
+    explicit = cbefore.StreamMonitor(prof, **cbefore._core.RESAMPLER_DEFAULTS)
+    rpm = 12_000 + np.random.default_rng(2).normal(0, 50, (500, 4))
+    a = cbefore.StreamMonitor(prof).push_many(np.arange(500) / 333.0, rpm)
+    b = explicit.push_many(np.arange(500) / 333.0, rpm)
+    assert a.events == b.events and [k for _, k in a.events] == ["too_slow"]
+    np.testing.assert_array_equal(a.state, b.state)

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
 
 use cbefore_core::{
-    Monitor, MonitorConfig, MonitorState, MotorLayout, Profile, Reference, SignalReferences,
+    Monitor, MonitorConfig, MonitorState, MotorLayout, Profile, Reason, Reference, SignalReferences,
 };
 use proptest::prelude::*;
 
@@ -61,6 +61,15 @@ proptest! {
                 prop_assert!(dt <= (12 - 4) as f64 / 500.0 + 1e-12);
             }
             prop_assert_eq!(oa.loc_now, oa.state == MonitorState::Loc);
+            // a reason exactly when the state needs one
+            let warns_or_nominal = matches!(
+                oa.state,
+                MonitorState::Nominal | MonitorState::Forecast | MonitorState::Loc
+            );
+            prop_assert_eq!(oa.reason == Reason::None, warns_or_nominal);
+            for (pr, po) in oa.prior.iter().zip(&oa.posterior) {
+                prop_assert_eq!(pr.is_nan(), po.is_nan());
+            }
         }
     }
 
