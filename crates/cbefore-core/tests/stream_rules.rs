@@ -2,6 +2,9 @@
 //! offline verdict, and the reason attached to every state (docs/algorithm.md sections 7-8).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
 
+use proptest::prelude::Rng;
+use proptest::test_runner::{RngAlgorithm, TestRng};
+
 use cbefore_core::{
     InputEvent, InputHealth, LogVerdict, Monitor, MonitorConfig, MonitorState, MotorLayout,
     PushOutcome, Reason, Reference, ResamplerConfig, SignalReferences, StepOutput, StreamMonitor,
@@ -33,15 +36,10 @@ fn stream(rate: f64) -> StreamMonitor {
     StreamMonitor::new(monitor_with(config(rate)), ResamplerConfig::new(rate)).unwrap()
 }
 
-/// xorshift64*: a fixed pseudo-random sequence without a dependency.
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut x = seed.max(1);
-    move || {
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        (x.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
-    }
+/// Uniform [0, 1) from proptest's seeded generator (a fixed sequence per seed).
+fn rng(seed: u8) -> impl FnMut() -> f64 {
+    let mut r = TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]);
+    move || (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Noisy hover speeds: every motor independent, so no difference signal is flat.
