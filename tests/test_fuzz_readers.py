@@ -11,7 +11,8 @@ RPM to be finite (NaN rows are dropped before the monitor), so neither is assert
 Mutations: truncate, flip bits, overwrite bytes, insert garbage, delete a range, splice a range
 of the same file elsewhere, duplicate a range; sometimes a misleading extension or an explicit
 (wrong) ``fmt=``. Sources are small prefixes of the shared files (fast; the prefix is itself a
-truncation), plus tlog and CSV files written by the simulator.
+truncation): Betaflight and INDIflight blackbox, PX4 ULog, ArduPilot tlogs and a DataFlash
+``.bin`` (tests/data), plus tlog and CSV files written by the simulator.
 
 About 40 s by default; ``CBEFORE_FUZZ_EXAMPLES=5000`` runs that many examples per test.
 """
@@ -39,11 +40,15 @@ from cbefore.sources import FORMATS, RotorSpeedLog, read_log
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 REAL = DATA / "real"
 SITL = DATA / "sitl"
+TEST_DATA = Path(__file__).resolve().parent / "data"
 
 #: (file, prefix bytes): prefixes keep each example fast (the blackbox reader takes ~3 s on a
-#: whole 0.5 MB file); ULog needs its definitions section, about 100 kB in the sample.
+#: whole 0.5 MB file); ULog needs its definitions section, about 100 kB in the sample; the
+#: DataFlash log's FMT/PARM preamble is ~90 kB, its first ESC message comes after it.
 SHARED = [
     (REAL / "betaflight-4.5.1-btfl_003.bbl", 24_000),
+    (REAL / "indiflight" / "indiflight-5.0.0-throw-LOG00267.bfl", 40_000),
+    (TEST_DATA / "ardupilot-copter-sitl-x-hover-esc50hz.bin", 110_000),
     (REAL / "px4-sitl-hexa-sample_px4_events.ulg", 110_000),
     (SITL / "ardupilot-copter-4.7dev-sitl-mistuned-crash.tlog", 60_000),
     (SITL / "ardupilot-copter-4.7dev-sitl-rate-p-raised-oscillation-no-crash.tlog", 40_000),
@@ -174,11 +179,11 @@ def read_mutant(data: bytes, ext: str, fmt: str | None) -> list[RotorSpeedLog] |
 
 
 EXTS = st.sampled_from([None, None, None, ".tlog", ".csv", ".bbl", ".ulg", ".bin"])
-FMTS = st.sampled_from([None, None, None, None, "tlog", "ulog", "blackbox", "csv"])
+FMTS = st.sampled_from([None, None, None, None, "tlog", "ulog", "blackbox", "csv", "dataflash"])
 
 
 @pytest.mark.parametrize("kind", ["shared", "simulated"])
-@fuzz_settings(default=70)
+@fuzz_settings(default=100)
 @given(data=st.data())
 def test_mutated_logs_raise_only_log_read_error(
     sources: dict[str, tuple[str, bytes]], kind: str, data: st.DataObject
@@ -196,7 +201,9 @@ def test_mutated_logs_raise_only_log_read_error(
 
 @fuzz_settings(default=60)
 @given(
-    head=st.sampled_from([b"", b"ULog\x01\x12\x35", b"H Product:Blackbox", b"\0" * 8 + b"\xfd"]),
+    head=st.sampled_from(
+        [b"", b"ULog\x01\x12\x35", b"H Product:Blackbox", b"\0" * 8 + b"\xfd", b"\xa3\x95\x80"]
+    ),
     body=st.binary(max_size=2048),
     ext=st.sampled_from([".tlog", ".ulg", ".bbl", ".csv", ".bin", ""]),
 )
@@ -221,10 +228,10 @@ def test_csv_cells(rows: list[list[str]], header: str) -> None:
 
 
 def test_unmutated_sources_read(sources: dict[str, tuple[str, bytes]]) -> None:
-    """The sources themselves: the simulated files and the tlog/ULog prefixes read."""
+    """The sources themselves: the simulated files and the prefixes read."""
     for name, (ext, raw) in sources.items():
         logs = read_mutant(raw, ext, None)
-        if name.startswith("sim") or ext in (".tlog", ".ulg"):
+        if name.startswith(("sim", "indiflight")) or ext in (".tlog", ".ulg", ".bin"):
             assert logs, f"{name}: expected rows"
 
 

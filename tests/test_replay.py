@@ -66,7 +66,8 @@ def test_betaflight_replay_json_and_events(
     assert s["duration_s"] == pytest.approx(24.6, abs=0.1)
     assert s["measured_rate_hz"] == pytest.approx(1017, rel=0.01)
     assert s["processed_samples"] == pytest.approx(24.6 * 500, rel=0.01)
-    assert s["attitude_available"] is False and s["loc_label"] is None
+    # no attitude logged: estimated from gyro + accelerometer; a level flight, no LOC label
+    assert s["attitude_source"] == "estimated" and s["loc_label"] is None
     assert s["resampler"]["accepted"] == s["rows"]
     assert s["resampler"]["gaps"] == 0 and s["degraded_s"] == 0.0
     lines = ev.read_text().splitlines()
@@ -84,7 +85,8 @@ def test_betaflight_human_summary(capsys: pytest.CaptureFixture[str]) -> None:
     )
     assert code == 0
     assert "14.26 s" in out and "1017.3 Hz" in out and "first warning" in out
-    assert "LOC label: no attitude" in out and "resampler:" in out
+    assert "LOC label (|roll| or |pitch| > 90 deg, estimated attitude): none" in out
+    assert "resampler:" in out
 
 
 def test_ardupilot_crash_at_200hz(capsys: pytest.CaptureFixture[str]) -> None:

@@ -43,7 +43,8 @@ def test_betaflight_003() -> None:
     assert lg.meta["motor_poles"] == 14
     assert lg.duration_s == pytest.approx(14.3, abs=0.1)
     assert lg.measured_rate_hz == pytest.approx(1017, rel=0.01)
-    assert lg.attitude is None and lg.loc_time_s() is None
+    # no attitude logged: estimated from gyro + accelerometer, a level flight (no LOC label)
+    assert lg.attitude_source == "estimated" and lg.loc_time_s() is None
     # eRPM/100 * 100 / 7: flying speeds are thousands of RPM, well below 40k
     assert 10_000 < lg.rpm.max() < 40_000
     assert lg.armed is not None and lg.armed[1].any()
@@ -341,7 +342,7 @@ def test_unknown_format(tmp_path: Path) -> None:
     with pytest.raises(LogReadError, match="unknown log format"):
         read_log(p)
     with pytest.raises(LogReadError, match="unknown format"):
-        read_log(p, fmt="dataflash")
+        read_log(p, fmt="px4-csv")
 
 
 def test_rotor_speed_log_is_frozen() -> None:

@@ -3,7 +3,8 @@
 Sources, in order: a sidecar ``<log>.labels.json`` (written by ``cbefore simulate`` /
 ``cbefore dataset``; times in seconds on the reader's ``t_s`` clock, i.e. from the first
 rotor-speed sample), then the log's attitude (paper eq. 1: first sample with |roll| or
-|pitch| > 90 deg). A log with neither has no LOC label.
+|pitch| > 90 deg; source ``"attitude (estimated)"`` when the reader estimated it from gyro and
+accelerometer, see :mod:`cbefore.sources.attitude`). A log with neither has no LOC label.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class FlightLabels:
     loc_time_s: float | None
     manoeuvre_start_s: float | None
     scenario: str | None
-    source: str  # "sidecar", "attitude" or "none"
+    source: str  # "sidecar", "attitude", "attitude (estimated)" or "none"
     flyaway_time_s: float | None = None
 
     @property
@@ -89,6 +90,6 @@ def labels_for(log: RotorSpeedLog) -> FlightLabels:
             loc_time_s=log.loc_time_s(),
             manoeuvre_start_s=None,
             scenario=None,
-            source="attitude",
+            source="attitude (estimated)" if log.attitude_source == "estimated" else "attitude",
         )
     return FlightLabels(loc_time_s=None, manoeuvre_start_s=None, scenario=None, source="none")

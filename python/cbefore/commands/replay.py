@@ -183,7 +183,7 @@ def replay_log(
             "this rate (slow telemetry is never upsampled)"
             if rate_hint
             else "calibrate a profile at this rate"
-        )
+        ) + (f"; {log.rate_remedy}" if log.rate_remedy else "")
         raise e.with_hint(hint) from None
     rate = float(profile.sample_rate_hz)
     t, state, dt_loc = res.t, res.state, res.dt_loc_s
@@ -229,6 +229,7 @@ def replay_log(
         "first_loc_now": at(int(loc_rows[0]) if loc_rows.size else None),
         "loc_label": (None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}),
         "attitude_available": log.attitude is not None,
+        "attitude_source": log.attitude_source,
         "lead_time_s": lead,
         "warnings": int(episodes.size),
         "state_changes": int(_changes(res).size),
@@ -282,7 +283,10 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         out.append(f"  first warning:  {w}   ({n} warning episode{'s' if n != 1 else ''})")
         out.append(f"  first LOC now:  {_fmt_t(s['first_loc_now'], tl)}")
         if s["attitude_available"]:
-            out.append(f"  LOC label (|roll| or |pitch| > 90 deg): {_fmt_t(s['loc_label'], tl)}")
+            est = ", estimated attitude" if s.get("attitude_source") == "estimated" else ""
+            out.append(
+                f"  LOC label (|roll| or |pitch| > 90 deg{est}): {_fmt_t(s['loc_label'], tl)}"
+            )
         else:
             out.append("  LOC label: no attitude in the log")
         if s["lead_time_s"] is not None:

@@ -11,13 +11,24 @@ import numpy.typing as npt
 
 from cbefore.errors import LogReadError
 
-__all__ = ["FloatArray", "RotorSpeedLog", "check_rows", "median_rate_hz"]
+__all__ = [
+    "ATTITUDE_SOURCES",
+    "BoolArray",
+    "FloatArray",
+    "RotorSpeedLog",
+    "check_rows",
+    "median_rate_hz",
+]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: Largest |roll| or |pitch| before loss of control is declared (paper eq. 1), degrees.
 LOC_ANGLE_DEG = 90.0
+
+#: Where ``RotorSpeedLog.attitude`` came from: written by the autopilot's own estimator, or
+#: estimated by cbefore from the logged gyro and accelerometer (:mod:`cbefore.sources.attitude`).
+ATTITUDE_SOURCES = ("logged", "estimated")
 
 
 def median_rate_hz(t_s: FloatArray) -> float:
@@ -39,6 +50,11 @@ class RotorSpeedLog:
     ``t_log_s`` is the same rows' time on the log's own record clock (seconds from the log's
     first message: tlog receive time, or ``t_s`` when the format has one clock). ``rpm`` is in
     ESC order; ``motor_order`` only hints which autopilot numbered the ESCs.
+
+    ``attitude_source`` is ``"logged"`` (the autopilot's attitude) or ``"estimated"`` (from the
+    log's gyro and accelerometer) when ``attitude`` is set, else None; a reader that leaves it
+    unset with an attitude gets ``"logged"``. ``rate_remedy`` says, for a source that logs rotor
+    speed slowly, which setting of the autopilot raises the rate (for too-slow messages).
     """
 
     path: str
@@ -51,6 +67,17 @@ class RotorSpeedLog:
     armed: tuple[FloatArray, BoolArray] | None = None
     meta: dict[str, Any] = field(default_factory=dict)
     t_log_s: FloatArray | None = None
+    attitude_source: str | None = None
+    rate_remedy: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.attitude is None:
+            source = None
+        else:
+            source = self.attitude_source or "logged"
+            if source not in ATTITUDE_SOURCES:
+                raise ValueError(f"attitude_source must be one of {ATTITUDE_SOURCES}: {source!r}")
+        object.__setattr__(self, "attitude_source", source)
 
     @property
     def n_samples(self) -> int:

@@ -18,10 +18,12 @@ FORMATS: dict[str, tuple[str, ...]] = {
     "ulog": (".ulg", ".ulog"),
     "blackbox": (".bbl", ".bfl", ".bbs"),
     "csv": (".csv",),
+    "dataflash": (".bin",),
 }
 
 _BLACKBOX_MAGIC = b"H Product:Blackbox"
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
+_DATAFLASH_MAGIC = b"\xa3\x95\x80"
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -38,6 +40,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         return "ulog"
     if head.startswith(_BLACKBOX_MAGIC):
         return "blackbox"
+    if head.startswith(_DATAFLASH_MAGIC):
+        return "dataflash"
     if len(head) > 8 and head[8] in (0xFD, 0xFE):
         return "tlog"
     ext = p.suffix.lower()
@@ -68,6 +72,10 @@ def _reader(fmt: str) -> Callable[[Path], list[RotorSpeedLog]]:
         from cbefore.sources.csvlog import read_csv
 
         return read_csv
+    if fmt == "dataflash":
+        from cbefore.sources.dataflash import read_dataflash
+
+        return read_dataflash
     raise LogReadError("-", f"unknown format `{fmt}`; known: {', '.join(FORMATS)}")
 
 

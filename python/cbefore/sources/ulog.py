@@ -16,20 +16,13 @@ from typing import Any
 import numpy as np
 
 from cbefore.errors import LogReadError
-from cbefore.sources.base import FloatArray, RotorSpeedLog, check_rows
+from cbefore.sources.attitude import quaternion_roll_pitch_deg
+from cbefore.sources.base import RotorSpeedLog, check_rows
 
 __all__ = ["quaternion_roll_pitch_deg", "read_ulog"]
 
 _PX4_VEHICLE_TYPES = {0: "unknown", 1: "rotary_wing", 2: "fixed_wing", 3: "rover", 4: "airship"}
 _ARMING_STATE_ARMED = 2
-
-
-def quaternion_roll_pitch_deg(q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Roll and pitch (ZYX Euler, degrees) of ``(N, 4)`` quaternions (w, x, y, z)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    roll = np.degrees(np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)))
-    pitch = np.degrees(np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)))
-    return roll.astype(np.float64), pitch.astype(np.float64)
 
 
 def read_ulog(path: str | Path) -> list[RotorSpeedLog]:
@@ -110,5 +103,6 @@ def read_ulog(path: str | Path) -> list[RotorSpeedLog]:
             armed=armed,
             meta=meta,
             t_log_s=t_s,
+            attitude_source="logged" if attitude is not None else None,
         )
     ]
