@@ -5,6 +5,7 @@
 * :mod:`support.frames`: MAVLink frame boundaries and rotor-speed stamps, for the proxies;
 * :mod:`support.fault_proxy`, :mod:`support.stream_proxy`: impairing UDP and byte-stream proxies;
 * :mod:`support.harness`: the real ``cbefore monitor`` as a subprocess, its event log, waits;
+* :mod:`support.sitl`: the real ArduCopter and PX4 SITL in a fresh folder, and a ground station;
 * :mod:`support.tcp_bridge`: a router-style bridge connecting to two TCP ends;
 * :mod:`support.core_messages`: real pymavlink messages to drive the daemon core in-process;
 * :mod:`support.flights`: the calibrated test profile and the flights the daemon tests stream;
