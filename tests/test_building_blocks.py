@@ -15,7 +15,7 @@ from scipy import integrate
 from scipy import stats as sps
 
 import cbefore
-from support.plain_chain import Ref, eq2_betaflight, layout_matrix
+from support.plain_chain import LAYOUTS, Ref, eq2_betaflight, layout_matrix
 
 RNG = np.random.default_rng(20260101)
 
@@ -340,6 +340,20 @@ def test_px4_ardupilot_are_a_permutation(name):
     assert not np.allclose(
         cbefore.rotor_speed_differences(rpm_px4, "betaflight-quadx"), eq2_betaflight(rpm_bf)
     )
+
+
+def test_ardupilot_quadplus_layout():
+    # ArduCopter SITL's --model quad is ArduPilot's Quad-Plus: 1 right CCW, 2 left CCW,
+    # 3 front CW, 4 rear CW (AP_MotorsMatrix, MOTOR_FRAME_TYPE_PLUS)
+    assert "ardupilot-quadplus" in cbefore.BUILTIN_LAYOUTS
+    rpm = RNG.integers(1000, 30_000, (300, 4)).astype(float)
+    right, left, front, rear = rpm.T
+    want = np.stack([left - right, front - rear, (front + rear) - (right + left)], axis=1)
+    got = cbefore.rotor_speed_differences(rpm, "ardupilot-quadplus")
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got, rpm @ layout_matrix(LAYOUTS["ardupilot-quadplus"]))
+    # the Quad-X formula on Quad-Plus order is a different signal
+    assert not np.allclose(cbefore.rotor_speed_differences(rpm, "ardupilot-quadx"), want)
 
 
 def test_generic_hexa_layout():

@@ -65,6 +65,8 @@ LAYOUTS: dict[str, list[tuple[float, float, str]]] = {
     "betaflight-quadx": [(-1, 1, "cw"), (1, 1, "ccw"), (-1, -1, "ccw"), (1, -1, "cw")],
     "px4-quadx": [(1, 1, "ccw"), (-1, -1, "ccw"), (1, -1, "cw"), (-1, 1, "cw")],
     "ardupilot-quadx": [(1, 1, "ccw"), (-1, -1, "ccw"), (1, -1, "cw"), (-1, 1, "cw")],
+    # ArduPilot Quad-Plus (FRAME_TYPE 0): 1 right CCW, 2 left CCW, 3 front CW, 4 rear CW.
+    "ardupilot-quadplus": [(0, 1, "ccw"), (0, -1, "ccw"), (1, 0, "cw"), (-1, 0, "cw")],
 }
 
 AXES = ("u_p", "u_q", "u_r")

@@ -108,6 +108,7 @@ pub const BUILTIN_LAYOUTS: &[&str] = &[
     "betaflight-quadx",
     "px4-quadx",
     "ardupilot-quadx",
+    "ardupilot-quadplus",
     "px4-hexax",
     "ardupilot-hexax",
 ];
@@ -213,6 +214,10 @@ impl MotorLayout {
     ///   (Betaflight "props in" default; the paper's eq. 2 with `S_r,1 = +1`).
     /// * `px4-quadx`, `ardupilot-quadx`: 1 front-right CCW, 2 rear-left CCW, 3 front-left CW,
     ///   4 rear-right CW.
+    /// * `ardupilot-quadplus`: ArduPilot's Quad-Plus (`FRAME_CLASS` 1, `FRAME_TYPE` 0, the
+    ///   frame of ArduCopter SITL's `--model quad`): 1 right CCW, 2 left CCW, 3 front CW,
+    ///   4 rear CW. Each motor's weight on the axis it does not lie across is 0: the front and
+    ///   rear motors do not roll, the right and left ones do not pitch.
     /// * `px4-hexax`, `ardupilot-hexax`: 1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW,
     ///   5 front-right CCW, 6 rear-left CW.
     pub fn builtin(name: &str) -> Result<Self> {
@@ -230,6 +235,17 @@ impl MotorLayout {
                 m(-1.0, -1.0, Ccw),
                 m(1.0, -1.0, Cw),
                 m(-1.0, 1.0, Cw),
+            ],
+            // ArduPilot libraries/AP_Motors/AP_MotorsMatrix.cpp, setup_quad_matrix(),
+            // case MOTOR_FRAME_TYPE_PLUS: motor angles in degrees clockwise from the nose and
+            // yaw factors {90, CCW}, {-90, CCW}, {0, CW}, {180, CW} for motors 1..4
+            // (AP_MOTORS_MATRIX_YAW_FACTOR_CCW/_CW name the propeller's spin, as in the X
+            // table above: 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW).
+            "ardupilot-quadplus" => alloc::vec![
+                motor_at_angle(90.0, Ccw),
+                motor_at_angle(270.0, Ccw),
+                motor_at_angle(0.0, Cw),
+                motor_at_angle(180.0, Cw),
             ],
             "px4-hexax" | "ardupilot-hexax" => alloc::vec![
                 motor_at_angle(90.0, Cw),
@@ -321,6 +337,47 @@ mod tests {
         assert_eq!(s.yaw, 1.0);
         let hover = l.signals(&[7.0; 6]).unwrap();
         assert_eq!((hover.roll, hover.pitch, hover.yaw), (0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn ardupilot_quadplus_matches_hand_table() {
+        // Hand-computed from the Quad-Plus picture (1 right CCW, 2 left CCW, 3 front CW,
+        // 4 rear CW): u_p = w2 - w1 (left minus right, as for Quad-X), u_q = w3 - w4
+        // (front minus rear), u_r = (w3 + w4) - (w1 + w2) (CW minus CCW).
+        let l = MotorLayout::builtin("ardupilot-quadplus").unwrap();
+        let table: [([f64; 4], [f64; 3]); 6] = [
+            ([1.0, 0.0, 0.0, 0.0], [-1.0, 0.0, -1.0]),
+            ([0.0, 1.0, 0.0, 0.0], [1.0, 0.0, -1.0]),
+            ([0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 1.0]),
+            ([0.0, 0.0, 0.0, 1.0], [0.0, -1.0, 1.0]),
+            ([1.0, 10.0, 100.0, 1000.0], [9.0, -900.0, 1089.0]),
+            ([5000.0; 4], [0.0, 0.0, 0.0]),
+        ];
+        for (w, [p, q, r]) in table {
+            let s = l.signals(&w).unwrap();
+            assert_eq!((s.roll, s.pitch, s.yaw), (p, q, r), "speeds {w:?}");
+        }
+        let pos: Vec<(f64, f64, Spin)> = l.motors().iter().map(|m| (m.x, m.y, m.spin)).collect();
+        assert_eq!(
+            pos,
+            alloc::vec![
+                (0.0, 1.0, Spin::Ccw),
+                (0.0, -1.0, Spin::Ccw),
+                (1.0, 0.0, Spin::Cw),
+                (-1.0, 0.0, Spin::Cw)
+            ]
+        );
+    }
+
+    #[test]
+    fn quadplus_is_not_quadx() {
+        // The same speeds read with the X layout mix roll with pitch: motor 3 (front) counts
+        // as front-left, so a pure pitch input shows up in u_p.
+        let plus = MotorLayout::builtin("ardupilot-quadplus").unwrap();
+        let x = MotorLayout::builtin("ardupilot-quadx").unwrap();
+        let pitch_up = [0.0, 0.0, 1.0, -1.0];
+        assert_eq!(plus.signals(&pitch_up).unwrap().roll, 0.0);
+        assert_ne!(x.signals(&pitch_up).unwrap().roll, 0.0);
     }
 
     #[test]
