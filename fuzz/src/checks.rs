@@ -127,17 +127,40 @@ pub fn special_speed(b: &mut Bytes<'_>) -> f64 {
     }
 }
 
+/// A small indicator chosen by the input: AC1, or an AR(2) fit (either trend, with or
+/// without the amplitude floor).
+fn indicator_from(b: &mut Bytes<'_>) -> cbefore_core::Indicator {
+    let pick = b.u8();
+    if pick % 3 != 0 {
+        return cbefore_core::Indicator::Ac1 {
+            window: 3 + usize::from(pick % 8),
+        };
+    }
+    let lag = 1 + usize::from(b.u8() % 3);
+    let trend = if pick & 8 != 0 {
+        cbefore_core::Ar2Trend::None
+    } else {
+        cbefore_core::Ar2Trend::Constant
+    };
+    cbefore_core::Indicator::Ar2Modulus(cbefore_core::Ar2Config {
+        window: 2 * lag + 5 + usize::from(b.u8() % 12),
+        lag,
+        trend,
+        min_rms_fraction: if pick & 16 != 0 { 1e-3 } else { 0.0 },
+    })
+}
+
 /// A monitor configuration, layout and references chosen by the input (small windows so that
 /// short inputs get through warm-up into detections and forecasts).
 pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
     let rate = b.pick(&[500.0, 200.0, 100.0, 1000.0, 37.5, 1.0]);
-    let axes = [Axis::Roll, Axis::Pitch, Axis::Yaw];
+    let axes = Axis::ALL;
     let n_signals = 1 + usize::from(b.u8() % 3);
     let signals = (0..n_signals)
         .map(|k| EwsSpec {
-            signal: axes[(k + usize::from(b.u8())) % 3],
+            signal: axes[(k + usize::from(b.u8())) % axes.len()],
             detrend_window: 1 + usize::from(b.u8() % 6),
-            ac1_window: 3 + usize::from(b.u8() % 8),
+            indicator: indicator_from(b),
         })
         .collect();
     let d = 2 + usize::from(b.u8() % 3);
@@ -147,6 +170,15 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
         windows.push(w);
         w += 1 + usize::from(b.u8() % 16);
     }
+    // Sometimes calibrated forecast horizons: a fraction of the paper's, the last 0.
+    let big = windows[d - 1];
+    let scale = b.pick(&[f64::NAN, f64::NAN, 0.5, 0.0, 1.7]);
+    let forecast_horizons_s = (!scale.is_nan()).then(|| {
+        windows
+            .iter()
+            .map(|&w| (big - w) as f64 * scale / rate)
+            .collect::<Vec<f64>>()
+    });
     let config = MonitorConfig {
         sample_rate_hz: rate,
         signals,
@@ -158,6 +190,7 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
             settle_time_s: b.pick(&[0.0, 0.01, 0.1, 0.002]),
             use_armed_flag: b.u8() & 1 == 1,
         },
+        forecast_horizons_s,
     };
     let layout = MotorLayout::builtin(b.pick(&["betaflight-quadx", "px4-hexax", "px4-quadx"]))
         .expect("builtin layout");
@@ -246,7 +279,8 @@ impl OutputChecker {
             k: config.signals.len(),
             d: w.len(),
             threshold: config.threshold,
-            max_dt_s: (w[w.len() - 1] - w[0]) as f64 / config.sample_rate_hz,
+            max_dt_s: config.horizon_samples().into_iter().max().unwrap_or(0) as f64
+                / config.sample_rate_hz,
             prev_state: None,
             prev_sample: None,
             prev_t: f64::NEG_INFINITY,
@@ -662,7 +696,9 @@ pub fn base_profile(which: u8) -> Profile {
     }
     c.signals.iter_mut().for_each(|s| {
         s.detrend_window = 1 + s.detrend_window % 7;
-        s.ac1_window = 3 + s.ac1_window % 9;
+        if let cbefore_core::Indicator::Ac1 { window } = &mut s.indicator {
+            *window = 3 + *window % 9;
+        }
     });
     c.detector_windows = vec![4, 8, 12];
     let layout = MotorLayout::builtin(if which & 8 != 0 {
@@ -788,7 +824,7 @@ pub fn monitor_footprint(p: &Profile) -> usize {
     let sig: usize = c
         .signals
         .iter()
-        .map(|s| s.detrend_window + s.ac1_window)
+        .map(|s| s.detrend_window + s.indicator.window())
         .sum();
     let det: usize = c.detector_windows.iter().sum();
     sig + k * det * 8

@@ -7,14 +7,21 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "AR2_LOC_DAMPING_RATIO",
+    "AR2_LOC_MODE_HZ",
     "AR2_STATUS_NAMES",
     "ASSUMED_LOC_RANGE",
     "BUILTIN_LAYOUTS",
+    "DEFAULT_AR2_LAG_S",
+    "DEFAULT_AR2_WINDOW_S",
     "DEFAULT_MAX_ATOMS",
     "DEFAULT_MIN_VALID_FRACTION",
+    "INDICATOR_KINDS",
     "INPUT_EVENTS",
+    "LOC_OVERLAP_QUANTILE",
     "MAX_DETECTOR_SAMPLES",
     "MAX_DETECTOR_WINDOWS",
+    "MAX_NOMINAL_IN_LOC",
     "MAX_PROFILE_BYTES",
     "MAX_SIGNALS",
     "MAX_TOO_SLOW_FRACTION",
@@ -25,6 +32,7 @@ __all__ = [
     "REASON_DESCRIPTIONS",
     "REASON_NAMES",
     "RESAMPLER_DEFAULTS",
+    "SIGNAL_NAMES",
     "STATE_CODES",
     "STATE_NAMES",
     "Ar2Result",
@@ -64,8 +72,22 @@ REASON_CODES: dict[str, int]
 REASON_DESCRIPTIONS: dict[str, str]
 #: Input events a ``StreamMonitor`` reports (``RunResult.events``, ``StreamMonitor.events``).
 INPUT_EVENTS: tuple[str, ...]
-#: The paper's assumed LOC reference U[lo, hi].
+#: The paper's assumed LOC reference U[lo, hi] (of AC1).
 ASSUMED_LOC_RANGE: tuple[float, float]
+#: Signals a profile can stack: the rotor-speed differences and the collective ``u_t``.
+SIGNAL_NAMES: tuple[str, ...]
+#: Indicator kinds of a profile's signals (``Profile.indicators``).
+INDICATOR_KINDS: tuple[str, ...]
+#: AR(2) window and lag when ``indicator="ar2"`` is chosen without them, s.
+DEFAULT_AR2_WINDOW_S: float
+DEFAULT_AR2_LAG_S: float
+#: The assumed AR(2) LOC reference: U[exp(-2 pi zeta f tau), 1] at the lag tau, s.
+AR2_LOC_DAMPING_RATIO: float
+AR2_LOC_MODE_HZ: float
+#: Overlap rule: at most this fraction of a nominal reference at or above the LOC
+#: reference's ``LOC_OVERLAP_QUANTILE`` quantile (``Profile.check_separation``).
+MAX_NOMINAL_IN_LOC: float
+LOC_OVERLAP_QUANTILE: float
 DEFAULT_MAX_ATOMS: int
 DEFAULT_MIN_VALID_FRACTION: float
 MAX_PROFILE_BYTES: int
@@ -134,6 +156,12 @@ class Profile:
         min_valid_fraction: float | None = None,
         max_atoms: int | None = None,
         provenance: str | None = None,
+        indicator: str | None = None,
+        ar2_window_s: float | None = None,
+        ar2_lag_s: float | None = None,
+        ar2_trend: str | None = None,
+        ar2_min_rms_fraction: float | None = None,
+        forecast_horizons_s: list[float] | None = None,
     ) -> Profile: ...
     @staticmethod
     def from_json(text: str) -> Profile: ...
@@ -152,6 +180,12 @@ class Profile:
     def signals(self) -> list[str]: ...
     @property
     def ews_specs(self) -> list[tuple[str, int, int]]: ...
+    @property
+    def indicators(self) -> list[dict[str, Any]]: ...
+    @property
+    def forecast_horizons_s(self) -> list[float]: ...
+    def separation(self) -> list[tuple[str, float, float, float]]: ...
+    def check_separation(self) -> list[tuple[str, float, float, float]]: ...
     @property
     def warmup_samples(self) -> int: ...
     @property

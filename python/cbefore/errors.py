@@ -13,6 +13,7 @@ __all__ = [
     "InputError",
     "LogReadError",
     "ProfileError",
+    "ReferencesOverlapError",
     "StateError",
     "TelemetryTooSlowError",
 ]
@@ -32,6 +33,37 @@ class InputError(CbeforeError, ValueError):
 
 class ProfileError(CbeforeError, ValueError):
     """A profile document is malformed, of an unknown version, or inconsistent."""
+
+
+class ReferencesOverlapError(ConfigError):
+    """A calibrated profile's nominal and LOC references overlap too much to tell nominal
+    flight from LOC (the core's rule, ``Profile.check_separation``): the telemetry does not
+    carry the indicator's critical slowing down (e.g. heavily low-pass-filtered rotor speeds).
+
+    ``signal`` names the signal, ``nominal_in_loc`` the measured fraction of its nominal
+    reference in the LOC range, ``limit`` the largest fraction allowed; ``hint`` the way out.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        signal: str = "",
+        nominal_in_loc: float = float("nan"),
+        limit: float = float("nan"),
+        hint: str | None = None,
+    ) -> None:
+        self.message = message
+        self.signal = signal
+        self.nominal_in_loc = nominal_in_loc
+        self.limit = limit
+        self.hint = hint
+        super().__init__(f"{message}; {hint}" if hint else message)
+
+    def with_hint(self, hint: str) -> ReferencesOverlapError:
+        """The same error with the remedy ``hint`` (e.g. the command's own options)."""
+        return ReferencesOverlapError(
+            self.message, self.signal, self.nominal_in_loc, self.limit, hint
+        )
 
 
 class StateError(CbeforeError, ValueError):

@@ -18,8 +18,10 @@ use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 
+use crate::ar2::{Ar2Config, Ar2Trend};
 use crate::config::{EwsSpec, MonitorConfig};
-use crate::error::{Error, Result};
+use crate::error::{invalid, Error, Result};
+use crate::indicator::Indicator;
 use crate::layout::{Axis, MotorLayout};
 use crate::monitor::SignalReferences;
 use crate::profile::Profile;
@@ -32,11 +34,86 @@ pub const DEFAULT_MAX_ATOMS: usize = 1000;
 /// The paper's assumed LOC distribution of `E_k` when no LOC flight exists: U[0.9, 1.0].
 pub const ASSUMED_LOC_RANGE: (f64, f64) = (0.9, 1.0);
 
-/// The paper's assumed LOC reference, `Reference::uniform(0.9, 1.0)`.
+/// Default AR(2) window when `--indicator ar2` is chosen without a window, seconds (the
+/// study's 1-1.5 s; [`Ar2Config::default`] at 500 Hz).
+pub const DEFAULT_AR2_WINDOW_S: f64 = 1.25;
+/// Default AR(2) lag, seconds (10 ms; [`Ar2Config::default`] at 500 Hz).
+pub const DEFAULT_AR2_LAG_S: f64 = 0.01;
+
+/// Most of the nominal reference's mass allowed at or above the LOC reference's lower
+/// quartile; a profile beyond it cannot tell nominal flight from LOC
+/// ([`Profile::check_separation`]; docs/algorithm.md section 12).
+pub const MAX_NOMINAL_IN_LOC: f64 = 0.25;
+/// The LOC reference quantile [`MAX_NOMINAL_IN_LOC`] is measured from.
+pub const LOC_OVERLAP_QUANTILE: f64 = 0.25;
+
+/// The paper's assumed LOC reference, `Reference::uniform(0.9, 1.0)` (of AC1).
 pub fn assumed_loc_reference() -> Reference {
     Reference::Uniform {
         lo: ASSUMED_LOC_RANGE.0,
         hi: ASSUMED_LOC_RANGE.1,
+    }
+}
+
+/// The assumed LOC reference of `spec`'s indicator at `rate_hz`: uniform on
+/// [`Indicator::assumed_loc_range`] (the paper's U[0.9, 1] for AC1).
+pub fn assumed_loc_reference_for(spec: &EwsSpec, rate_hz: f64) -> Reference {
+    let (lo, hi) = spec.indicator.assumed_loc_range(rate_hz);
+    Reference::Uniform { lo, hi }
+}
+
+/// The indicator kind to put on every stacked signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IndicatorKind {
+    /// Lag-1 autocorrelation (the paper's).
+    Ac1,
+    /// AR(2) root modulus.
+    Ar2Modulus,
+}
+
+impl IndicatorKind {
+    /// Parses `ac1`, or `ar2` / `ar2_modulus`.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "ac1" => Ok(Self::Ac1),
+            "ar2" | "ar2_modulus" => Ok(Self::Ar2Modulus),
+            _ => Err(Error::UnknownName {
+                kind: "indicator",
+                name: name.to_string(),
+                known: "ac1, ar2 (= ar2_modulus)".to_string(),
+            }),
+        }
+    }
+}
+
+/// AR(2) parameters for [`ConfigOverrides`]; `None` keeps the default
+/// ([`DEFAULT_AR2_WINDOW_S`], [`DEFAULT_AR2_LAG_S`], intercept, no amplitude floor). Times are
+/// in seconds so a profile means the same at any rate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ar2Overrides {
+    /// Trailing window, s.
+    pub window_s: Option<f64>,
+    /// Lag between the regressors, s.
+    pub lag_s: Option<f64>,
+    /// Intercept or none.
+    pub trend: Option<Ar2Trend>,
+    /// Amplitude floor (fraction of the mean absolute rotor speed, 0 disables).
+    pub min_rms_fraction: Option<f64>,
+}
+
+impl Ar2Overrides {
+    fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    fn config(&self, rate_hz: f64) -> Result<Ar2Config> {
+        Ar2Config::from_seconds(
+            rate_hz,
+            self.window_s.unwrap_or(DEFAULT_AR2_WINDOW_S),
+            self.lag_s.unwrap_or(DEFAULT_AR2_LAG_S),
+            self.trend.unwrap_or_default(),
+            self.min_rms_fraction.unwrap_or(0.0),
+        )
     }
 }
 
@@ -79,8 +156,14 @@ pub struct ConfigOverrides {
     pub detector_windows: Option<Vec<usize>>,
     /// Detrend window of every signal, samples.
     pub detrend_window: Option<usize>,
-    /// AC1 window of every signal, samples.
+    /// AC1 window of every signal, samples (AC1 indicator only).
     pub ac1_window: Option<usize>,
+    /// Indicator of every signal (default: the preset's, AC1).
+    pub indicator: Option<IndicatorKind>,
+    /// AR(2) parameters (AR(2) indicator only).
+    pub ar2: Ar2Overrides,
+    /// Forecast horizon per detector window, s ([`MonitorConfig::forecast_horizons_s`]).
+    pub forecast_horizons_s: Option<Vec<f64>>,
     /// The rotor-speed differences to stack (each gets the preset's indicator settings).
     pub signals: Option<Vec<Axis>>,
     /// Activity gate: idle speed.
@@ -110,13 +193,35 @@ impl ConfigOverrides {
             let template = config.signals[0];
             config.signals = axes.iter().map(|&a| signal_spec(a, &template)).collect();
         }
+        let kind = self.indicator.unwrap_or(IndicatorKind::Ac1);
+        if kind == IndicatorKind::Ar2Modulus {
+            if let Some(w) = self.ac1_window {
+                return Err(invalid("ac1_window", w, "only with the ac1 indicator"));
+            }
+        } else if !self.ar2.is_empty() {
+            return Err(invalid(
+                "ar2",
+                alloc::format!("{:?}", self.ar2),
+                "only with the ar2 indicator",
+            ));
+        }
+        let ar2 = match kind {
+            IndicatorKind::Ar2Modulus => Some(self.ar2.config(config.sample_rate_hz)?),
+            IndicatorKind::Ac1 => None,
+        };
         for s in config.signals.iter_mut() {
             if let Some(w) = self.detrend_window {
                 s.detrend_window = w;
             }
-            if let Some(w) = self.ac1_window {
-                s.ac1_window = w;
+            if let Some(c) = ar2 {
+                s.indicator = Indicator::Ar2Modulus(c);
             }
+            if let (Some(w), Indicator::Ac1 { window }) = (self.ac1_window, &mut s.indicator) {
+                *window = w;
+            }
+        }
+        if let Some(h) = &self.forecast_horizons_s {
+            config.forecast_horizons_s = Some(h.clone());
         }
         let g = &mut config.gate;
         g.idle_speed = self.idle_speed.unwrap_or(g.idle_speed);
@@ -130,8 +235,8 @@ impl ConfigOverrides {
     }
 }
 
-/// The indicator of one stacked signal, from the preset's first signal as template. (The one
-/// place a per-signal indicator kind will be chosen when profiles get more than AC1.)
+/// The settings of one stacked signal, from the preset's first signal as template (the
+/// indicator is then set for all by [`ConfigOverrides::apply`]).
 fn signal_spec(signal: Axis, template: &EwsSpec) -> EwsSpec {
     EwsSpec {
         signal,
@@ -180,7 +285,8 @@ impl ProfileBuilder {
         self
     }
 
-    /// The LOC references; signals without one get [`assumed_loc_reference`].
+    /// The LOC references; signals without one get [`assumed_loc_reference_for`] their
+    /// indicator.
     pub fn loc(mut self, set: ReferenceSet) -> Self {
         self.loc = Some(set);
         self
@@ -216,7 +322,11 @@ impl ProfileBuilder {
         if self.max_atoms == Some(0) {
             return Err(crate::error::invalid("max_atoms", 0, ">= 1, or none"));
         }
-        let assumed = assumed_loc_reference();
+        let assumed: Vec<Reference> = config
+            .signals
+            .iter()
+            .map(|s| assumed_loc_reference_for(s, config.sample_rate_hz))
+            .collect();
         let nominal = resolve(
             self.nominal.as_ref(),
             &config.signals,
@@ -240,6 +350,64 @@ impl ProfileBuilder {
         let mut p = Profile::new(&name, config, self.layout, refs)?;
         p.provenance = self.provenance;
         Ok(p)
+    }
+}
+
+/// How much of one signal's nominal reference lies where its LOC reference is (the measure
+/// of [`Profile::check_separation`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Separation {
+    /// Signal label.
+    pub signal: String,
+    /// The LOC reference's [`LOC_OVERLAP_QUANTILE`] quantile.
+    pub loc_quantile: f64,
+    /// Fraction of the nominal reference's mass at or above `loc_quantile`, [0, 1].
+    pub nominal_in_loc: f64,
+    /// Median of the nominal reference.
+    pub nominal_median: f64,
+}
+
+impl Separation {
+    /// Measures `nominal` against `loc` for `signal`.
+    pub fn measure(signal: &str, loc: &Reference, nominal: &Reference) -> Self {
+        let x = loc.quantile(LOC_OVERLAP_QUANTILE);
+        Self {
+            signal: signal.to_string(),
+            loc_quantile: x,
+            nominal_in_loc: mass_at_or_above(nominal, x),
+            nominal_median: nominal.quantile(0.5),
+        }
+    }
+
+    /// At most [`MAX_NOMINAL_IN_LOC`] of the nominal mass is in the LOC reference's range.
+    pub fn is_separated(&self) -> bool {
+        self.nominal_in_loc <= MAX_NOMINAL_IN_LOC
+    }
+
+    /// The [`Error::Indistinct`] of this measurement.
+    pub fn error(&self) -> Error {
+        Error::Indistinct {
+            signal: self.signal.clone(),
+            nominal_in_loc: self.nominal_in_loc,
+            loc_quantile: self.loc_quantile,
+            nominal_median: self.nominal_median,
+            limit: MAX_NOMINAL_IN_LOC,
+        }
+    }
+}
+
+/// `P(X >= x)` of a reference.
+fn mass_at_or_above(r: &Reference, x: f64) -> f64 {
+    match *r {
+        Reference::Empirical(ref e) => {
+            let atoms = e.atoms();
+            let below = atoms.partition_point(|&a| a < x);
+            (atoms.len() - below) as f64 / atoms.len() as f64
+        }
+        Reference::Uniform { lo, hi } => ((hi - x) / (hi - lo)).clamp(0.0, 1.0),
+        Reference::Normal { mu, sigma } => {
+            0.5 * libm::erfc((x - mu) / (sigma * core::f64::consts::SQRT_2))
+        }
     }
 }
 
@@ -268,12 +436,12 @@ fn resolve(
     specs: &[EwsSpec],
     what: &str,
     max_atoms: Option<usize>,
-    default: Option<&Reference>,
+    default: Option<&[Reference]>,
 ) -> Result<Vec<Reference>> {
     let named = |s: &EwsSpec| format!("{what}[{}]", s.label());
     match set {
         None => match default {
-            Some(d) => Ok(specs.iter().map(|_| d.clone()).collect()),
+            Some(d) => Ok(d.to_vec()),
             None => Err(reference_error(what.to_string(), "is required")),
         },
         Some(ReferenceSet::All(one)) => {
@@ -294,10 +462,11 @@ fn resolve(
             let find = |key: &str| entries.iter().find(|(k, _)| k == key).map(|(_, v)| v);
             specs
                 .iter()
+                .enumerate()
                 .map(
-                    |s| match (find(&s.label()).or_else(|| find(s.signal.name())), default) {
+                    |(k, s)| match (find(&s.label()).or_else(|| find(s.signal.name())), default) {
                         (Some(one), _) => to_reference(one, &named(s), max_atoms),
-                        (None, Some(d)) => Ok(d.clone()),
+                        (None, Some(d)) => Ok(d[k].clone()),
                         (None, None) => Err(reference_error(named(s), "has no entry")),
                     },
                 )
@@ -412,6 +581,74 @@ mod tests {
             "{e}"
         );
         assert!(Reference::empirical(&[0.2, f64::NAN], None).is_err());
+    }
+
+    #[test]
+    fn indicator_overrides_and_the_assumed_ar2_loc_reference() {
+        let o = ConfigOverrides {
+            rate_hz: Some(200.0),
+            indicator: Some(IndicatorKind::from_name("ar2").unwrap()),
+            ar2: Ar2Overrides {
+                window_s: Some(1.0),
+                ..Ar2Overrides::default()
+            },
+            detrend_window: Some(9),
+            signals: Some(alloc::vec![Axis::Roll, Axis::Collective]),
+            forecast_horizons_s: Some(alloc::vec![1.0, 0.4, 0.0]),
+            ..ConfigOverrides::default()
+        };
+        let p = ProfileBuilder::new("cinego", layout())
+            .overrides(o)
+            .nominal(nominal())
+            .build()
+            .unwrap();
+        let labels: Vec<String> = p.config.signals.iter().map(|s| s.label()).collect();
+        assert_eq!(labels, ["u_p/ma9/ar200l2", "u_t/ma9/ar200l2"]);
+        assert_eq!(
+            p.config.forecast_horizons_s,
+            Some(alloc::vec![1.0, 0.4, 0.0])
+        );
+        // 2 samples at 200 Hz = 10 ms: exp(-2 pi 0.1 10 0.01).
+        let lo = libm::exp(-0.02 * core::f64::consts::PI);
+        for r in &p.references {
+            assert_eq!(r.loc, Reference::uniform(lo, 1.0).unwrap());
+        }
+        // Parameters of the other indicator are refused, naming the field.
+        let bad = ConfigOverrides {
+            indicator: Some(IndicatorKind::Ar2Modulus),
+            ac1_window: Some(30),
+            ..ConfigOverrides::default()
+        };
+        assert!(format!("{}", bad.apply("cinego").unwrap_err()).contains("ac1_window"));
+        let bad = ConfigOverrides {
+            ar2: Ar2Overrides {
+                lag_s: Some(0.02),
+                ..Ar2Overrides::default()
+            },
+            ..ConfigOverrides::default()
+        };
+        assert!(format!("{}", bad.apply("cinego").unwrap_err()).contains("`ar2`"));
+        assert!(IndicatorKind::from_name("ac2").is_err());
+    }
+
+    #[test]
+    fn separation_is_the_nominal_mass_in_the_loc_range() {
+        let loc = assumed_loc_reference();
+        // LOC lower quartile 0.925. Normal(0.97, 0.02): P(X >= 0.925) = Phi(2.25) = 0.98778.
+        let s = Separation::measure("u_p", &loc, &Reference::normal(0.97, 0.02).unwrap());
+        assert!((s.loc_quantile - 0.925).abs() < 1e-12);
+        assert!((s.nominal_in_loc - 0.987_775).abs() < 1e-5, "{s:?}");
+        assert!(!s.is_separated());
+        assert!(format!("{}", s.error()).contains("u_p"));
+        // Atoms 0.0, 0.1, ..., 0.9, 0.93, 0.96: 2 of 12 at or above 0.925.
+        let mut xs: Vec<f64> = (0..10).map(|i| i as f64 / 10.0).collect();
+        xs.extend([0.93, 0.96]);
+        let e = Reference::empirical(&xs, None).unwrap();
+        let s = Separation::measure("u_q", &loc, &e);
+        assert_eq!(s.nominal_in_loc, 2.0 / 12.0);
+        assert!(s.is_separated());
+        let u = Separation::measure("u_r", &loc, &Reference::uniform(0.9, 1.0).unwrap());
+        assert!((u.nominal_in_loc - 0.75).abs() < 1e-12);
     }
 
     #[test]

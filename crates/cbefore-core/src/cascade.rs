@@ -6,7 +6,9 @@
 //!   forecast. A forecast expires when `i > G[w]`; expired forecasts are dropped at the start
 //!   of the sample (Alg. 1's "inactive or expired" test), so they never yield negative times.
 //! * A new detection of the largest window is "LOC now": `dt_LOC = 0`.
-//! * Otherwise a new detection of window `w < d` starts the forecast `G[w] = i + (D_d - D_w)`.
+//! * Otherwise a new detection of window `w < d` starts the forecast `G[w] = i + h_w`, with the
+//!   paper's horizon `h_w = D_d - D_w` or a calibrated one ([`Cascade::with_horizons`],
+//!   `MonitorConfig::forecast_horizons_s`).
 //! * `alpha[n]` (eq. 8) uses the pair `(D_n, D_n+1)` with `D_n+1 < D_d`, from the detections
 //!   behind their *active* forecasts; it is 1 when either has none, and for the last small window.
 //! * The majority test is `sum(A) > L/2` (the comment "majority has a forecast").
@@ -38,14 +40,29 @@ pub struct CascadeOutput {
 pub struct Cascade {
     windows: Vec<usize>,
     threshold: f64,
+    // Forecast horizon of each small window, samples.
+    horizons: Vec<u64>,
     deadline: Vec<u64>,
     detected_at: Vec<u64>,
     out: CascadeOutput,
 }
 
 impl Cascade {
-    /// Cascade over strictly increasing `windows` (at least 2) with threshold in [0, 1].
+    /// Cascade over strictly increasing `windows` (at least 2) with threshold in [0, 1] and
+    /// the paper's forecast horizons `D_d - D_w`.
     pub fn new(windows: &[usize], threshold: f64) -> Result<Self> {
+        let big = windows.last().copied().unwrap_or(0);
+        let horizons: Vec<u64> = windows
+            .iter()
+            .take(windows.len().saturating_sub(1))
+            .map(|&w| big.saturating_sub(w) as u64)
+            .collect();
+        Self::with_horizons(windows, threshold, &horizons)
+    }
+
+    /// A cascade whose small window `w` forecasts LOC `horizons[w]` samples after its
+    /// detection (`d - 1` values, one per window but the largest).
+    pub fn with_horizons(windows: &[usize], threshold: f64, horizons: &[u64]) -> Result<Self> {
         if windows.len() < 2 {
             return Err(invalid(
                 "detector_windows",
@@ -64,9 +81,17 @@ impl Cascade {
             return Err(invalid("threshold", threshold, "[0, 1]"));
         }
         let d = windows.len();
+        if horizons.len() != d - 1 {
+            return Err(invalid(
+                "forecast_horizons",
+                alloc::format!("{horizons:?}"),
+                "one per detector window but the largest",
+            ));
+        }
         Ok(Self {
             windows: windows.to_vec(),
             threshold,
+            horizons: horizons.to_vec(),
             deadline: vec![0; d - 1],
             detected_at: vec![0; d - 1],
             out: CascadeOutput {
@@ -100,7 +125,6 @@ impl Cascade {
     pub fn step(&mut self, i: u64, probs: &[Option<f64>]) -> &CascadeOutput {
         let d = self.windows.len();
         let small = d - 1;
-        let big = self.windows[d - 1] as u64;
         let out = &mut self.out;
         // Expire forecasts whose deadline passed (Alg. 1 "or i > G").
         for w in 0..small {
@@ -123,7 +147,7 @@ impl Cascade {
         // Alg. 2: start forecasts.
         for w in 0..small {
             if out.new_detection[w] {
-                self.deadline[w] = i.saturating_add(big - self.windows[w] as u64);
+                self.deadline[w] = i.saturating_add(self.horizons[w]);
                 self.detected_at[w] = i;
                 out.active[w] = true;
             }
@@ -153,13 +177,21 @@ impl Cascade {
         out
     }
 
-    /// True when the state is one a cascade over `windows` with `threshold` can reach before
-    /// sample `next_sample` (for restored snapshots): sizes, threshold, and every active
-    /// forecast's deadline `= detection + (D_d - D_w)` with the detection in the past.
-    pub fn is_consistent_with(&self, windows: &[usize], threshold: f64, next_sample: u64) -> bool {
+    /// True when the state is one a cascade over `windows` with `threshold` and `horizons`
+    /// can reach before sample `next_sample` (for restored snapshots): sizes, threshold,
+    /// horizons, and every active forecast's deadline `= detection + horizon` with the
+    /// detection in the past.
+    pub fn is_consistent_with(
+        &self,
+        windows: &[usize],
+        threshold: f64,
+        horizons: &[u64],
+        next_sample: u64,
+    ) -> bool {
         let d = windows.len();
         if !(self.windows == windows
             && self.threshold.to_bits() == threshold.to_bits()
+            && self.horizons == horizons
             && self.deadline.len() == d - 1
             && self.detected_at.len() == d - 1
             && self.out.new_detection.len() == d
@@ -168,18 +200,17 @@ impl Cascade {
         {
             return false;
         }
-        let big = windows[d - 1] as u64;
+        let longest = horizons.iter().copied().max().unwrap_or(0);
         (0..d - 1).all(|w| {
             !self.out.active[w]
                 || (self.detected_at[w] < next_sample
-                    && Some(self.deadline[w])
-                        == self.detected_at[w].checked_add(big - windows[w] as u64))
+                    && Some(self.deadline[w]) == self.detected_at[w].checked_add(horizons[w]))
         }) && !self.out.active[d - 1]
             && self.out.alpha.iter().all(|a| (0.0..=1.0).contains(a))
             && self
                 .out
                 .dt_loc_samples
-                .is_none_or(|v| v.is_finite() && v >= 0.0 && v <= (big - windows[0] as u64) as f64)
+                .is_none_or(|v| v.is_finite() && v >= 0.0 && v <= longest as f64)
     }
 
     /// Clears all forecasts.
@@ -230,6 +261,25 @@ mod tests {
         }
         assert!(c.output().loc_now);
         assert!(c.output().active[0]);
+    }
+
+    #[test]
+    fn calibrated_horizons_set_the_deadlines() {
+        // Windows [2, 5, 8] with horizons [3, 1] instead of the paper's [6, 3].
+        let mut c = Cascade::with_horizons(&[2, 5, 8], 0.5, &[3, 1]).unwrap();
+        let (lo, hi) = (Some(0.1), Some(0.9));
+        c.step(0, &[hi, lo, lo]); // G0 = 3
+        let out = c.step(1, &[lo, hi, lo]).clone(); // G1 = 2, alpha0 = 1/3
+                                                    // dt = (1 * 1/3 * (3 - 1) + 2 * 1 * (2 - 1)) / 3 = 8/9
+        assert!((out.dt_loc_samples.unwrap() - 8.0 / 9.0).abs() < 1e-12);
+        assert!(c.is_consistent_with(&[2, 5, 8], 0.5, &[3, 1], 2));
+        assert!(!c.is_consistent_with(&[2, 5, 8], 0.5, &[6, 3], 2));
+        assert!(c.step(3, &[lo, lo, lo]).dt_loc_samples.is_none()); // G1 = 2 expired
+        assert!(Cascade::with_horizons(&[2, 5, 8], 0.5, &[3]).is_err());
+        assert_eq!(
+            Cascade::new(&[2, 5, 8], 0.5).unwrap(),
+            Cascade::with_horizons(&[2, 5, 8], 0.5, &[6, 3]).unwrap()
+        );
     }
 
     #[test]

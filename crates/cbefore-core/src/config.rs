@@ -10,6 +10,7 @@ use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Error, Result};
+use crate::indicator::Indicator;
 use crate::layout::Axis;
 
 /// Largest window of any kind, samples (200 s at 500 Hz).
@@ -26,25 +27,37 @@ pub const DEFAULT_MIN_VALID_FRACTION: f64 = 0.5;
 /// Names accepted by [`MonitorConfig::preset`].
 pub const PRESETS: &[&str] = &["cinego", "datacan75", "damselfly"];
 
-/// One early-warning signal `E_k`: AC1 of one detrended rotor-speed difference.
+/// One early-warning signal `E_k`: an indicator ([`Indicator`]: AC1, the paper's, or the AR(2)
+/// root modulus) of one detrended rotor-speed difference.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EwsSpec {
-    /// Which rotor-speed difference.
+    /// Which rotor-speed difference (or the collective `u_t`).
     pub signal: Axis,
     /// Moving-average detrend window `W`, samples (>= 1).
     pub detrend_window: usize,
-    /// AC1 window `W_AC`, samples (>= 3).
-    pub ac1_window: usize,
+    /// The indicator computed from the detrended signal.
+    pub indicator: Indicator,
 }
 
 impl EwsSpec {
-    /// Name such as `u_q/ma25/ac50`.
+    /// The paper's kind of signal: AC1 over `ac1_window` samples of the signal detrended over
+    /// `detrend_window` samples.
+    pub fn ac1(signal: Axis, detrend_window: usize, ac1_window: usize) -> Self {
+        Self {
+            signal,
+            detrend_window,
+            indicator: Indicator::Ac1 { window: ac1_window },
+        }
+    }
+
+    /// Name such as `u_q/ma25/ac50` (AC1, as in version-1 profiles) or `u_q/ma25/ar625l5`.
     pub fn label(&self) -> alloc::string::String {
         alloc::format!(
-            "{}/ma{}/ac{}",
+            "{}/ma{}/{}",
             self.signal.name(),
             self.detrend_window,
-            self.ac1_window
+            self.indicator.label()
         )
     }
 }
@@ -92,16 +105,18 @@ pub struct MonitorConfig {
     pub min_valid_fraction: f64,
     /// Activity gate.
     pub gate: ActivityGateConfig,
+    /// Forecast horizon of each detector window, seconds: how long before LOC window `w`
+    /// is expected to detect it (the time its forecast stays active). One per detector
+    /// window, each in [0, 200] s, the largest window's exactly 0 (its detection is LOC now).
+    /// Absent (the default, and the paper's): `(D_d - D_w) / sample_rate_hz`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub forecast_horizons_s: Option<Vec<f64>>,
 }
 
 fn paper_signals(ma: usize, ac: usize) -> Vec<EwsSpec> {
     [Axis::Roll, Axis::Pitch, Axis::Yaw]
         .iter()
-        .map(|&signal| EwsSpec {
-            signal,
-            detrend_window: ma,
-            ac1_window: ac,
-        })
+        .map(|&signal| EwsSpec::ac1(signal, ma, ac))
         .collect()
 }
 
@@ -129,11 +144,13 @@ impl MonitorConfig {
             threshold,
             min_valid_fraction: DEFAULT_MIN_VALID_FRACTION,
             gate: ActivityGateConfig::default(),
+            forecast_horizons_s: None,
         })
     }
 
     /// The same configuration at another sample rate: every window keeps its duration
-    /// (rounded to whole samples, kept >= its minimum and strictly increasing).
+    /// (rounded to whole samples, kept >= its minimum and strictly increasing); forecast
+    /// horizons are in seconds and stay as they are.
     pub fn at_rate(&self, rate_hz: f64) -> Result<Self> {
         let mut c = self.clone();
         let scale = rate_hz / self.sample_rate_hz;
@@ -141,7 +158,7 @@ impl MonitorConfig {
         c.sample_rate_hz = rate_hz;
         for s in c.signals.iter_mut() {
             s.detrend_window = sc(s.detrend_window, 1);
-            s.ac1_window = sc(s.ac1_window, 3);
+            s.indicator = s.indicator.scaled(scale);
         }
         let mut prev = 0usize;
         for w in c.detector_windows.iter_mut() {
@@ -173,13 +190,8 @@ impl MonitorConfig {
                     "1..=100000 samples",
                 ));
             }
-            if s.ac1_window < 3 || s.ac1_window > MAX_WINDOW {
-                return Err(invalid(
-                    &alloc::format!("signals[{k}].ac1_window"),
-                    s.ac1_window,
-                    "3..=100000 samples",
-                ));
-            }
+            s.indicator
+                .validate(&alloc::format!("signals[{k}].indicator"))?;
         }
         let w = &self.detector_windows;
         if w.len() < 2 || w.len() > MAX_DETECTOR_WINDOWS {
@@ -222,18 +234,53 @@ impl MonitorConfig {
         if !(g.settle_time_s.is_finite() && (0.0..=60.0).contains(&g.settle_time_s)) {
             return Err(invalid("gate.settle_time_s", g.settle_time_s, "[0, 60] s"));
         }
+        if let Some(h) = &self.forecast_horizons_s {
+            let ok = h.len() == w.len()
+                && h.iter().all(|&v| {
+                    v.is_finite()
+                        && (0.0..=200.0).contains(&v)
+                        && libm::round(v * r) <= MAX_WINDOW as f64
+                })
+                && h[h.len() - 1] == 0.0;
+            if !ok {
+                return Err(invalid(
+                    "forecast_horizons_s",
+                    alloc::format!("{h:?}"),
+                    &alloc::format!(
+                        "{} values (one per detector window) in [0, 200] s and <= 100000 \
+                         samples, the last exactly 0",
+                        w.len()
+                    ),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// Forecast horizon of each small detector window (all but the largest), samples: the
+    /// configured [`MonitorConfig::forecast_horizons_s`] rounded to whole samples, or the
+    /// paper's `D_d - D_w`.
+    pub fn horizon_samples(&self) -> Vec<u64> {
+        let w = &self.detector_windows;
+        let big = w[w.len() - 1];
+        match &self.forecast_horizons_s {
+            Some(h) => h[..w.len() - 1]
+                .iter()
+                .map(|&s| libm::round(s * self.sample_rate_hz) as u64)
+                .collect(),
+            None => w[..w.len() - 1].iter().map(|&d| (big - d) as u64).collect(),
+        }
     }
 
     /// Warming-up samples after (re)activation: the index (from 0 at activation) of the first
     /// sample at which every detector can have an output. A detector reports once its window
     /// saw D values and at least `ceil(min_valid_fraction * D)` of them are finite; the first
-    /// `W + W_AC - 2` values of `E_k` are NaN (detrend and AC1 filling).
+    /// `W + W_E - 2` values of `E_k` are NaN (detrend and indicator window `W_E` filling).
     pub fn warmup_samples(&self) -> usize {
         let nan_lead = self
             .signals
             .iter()
-            .map(|s| s.detrend_window + s.ac1_window - 2)
+            .map(|s| s.detrend_window + s.indicator.window() - 2)
             .max()
             .unwrap_or(0);
         self.detector_windows
@@ -268,10 +315,18 @@ mod tests {
             (10, 200, 0.89)
         );
         let s = MonitorConfig::preset("damselfly").unwrap();
-        assert_eq!(
-            (s.signals[2].detrend_window, s.signals[2].ac1_window),
-            (8, 25)
-        );
+        assert_eq!(s.signals[2], EwsSpec::ac1(Axis::Yaw, 8, 25));
+        // Every preset is the paper's: AC1 on u_p, u_q, u_r, the paper's forecast horizons.
+        for p in PRESETS {
+            let c = MonitorConfig::preset(p).unwrap();
+            let axes: Vec<Axis> = c.signals.iter().map(|s| s.signal).collect();
+            assert_eq!(axes, [Axis::Roll, Axis::Pitch, Axis::Yaw]);
+            assert!(c
+                .signals
+                .iter()
+                .all(|s| matches!(s.indicator, Indicator::Ac1 { .. })));
+            assert_eq!(c.forecast_horizons_s, None);
+        }
         for p in PRESETS {
             MonitorConfig::preset(p).unwrap().validate().unwrap();
         }
@@ -285,10 +340,28 @@ mod tests {
             .at_rate(200.0)
             .unwrap();
         assert_eq!(c.detector_windows, vec![60, 200, 300]);
-        assert_eq!(
-            (c.signals[0].detrend_window, c.signals[0].ac1_window),
-            (10, 20)
-        );
+        assert_eq!(c.signals[0], EwsSpec::ac1(Axis::Roll, 10, 20));
+    }
+
+    #[test]
+    fn forecast_horizons_default_to_the_paper_and_are_validated() {
+        let mut c = MonitorConfig::preset("cinego").unwrap();
+        assert_eq!(c.horizon_samples(), [600, 250]);
+        c.forecast_horizons_s = Some(vec![0.8, 0.3, 0.0]);
+        c.validate().unwrap();
+        assert_eq!(c.horizon_samples(), [400, 150]);
+        assert_eq!(c.at_rate(200.0).unwrap().horizon_samples(), [160, 60]);
+        for bad in [
+            vec![0.8, 0.3],
+            vec![0.8, 0.3, 0.1],
+            vec![-0.1, 0.3, 0.0],
+            vec![f64::NAN, 0.3, 0.0],
+            vec![201.0, 0.3, 0.0],
+        ] {
+            c.forecast_horizons_s = Some(bad.clone());
+            let e = alloc::format!("{}", c.validate().unwrap_err());
+            assert!(e.contains("forecast_horizons_s"), "{bad:?}: {e}");
+        }
     }
 
     #[test]
@@ -306,8 +379,10 @@ mod tests {
         let e = c.validate().unwrap_err();
         assert!(alloc::format!("{e}").contains("threshold"));
         let mut c = MonitorConfig::preset("cinego").unwrap();
-        c.signals[1].ac1_window = 2;
-        assert!(alloc::format!("{}", c.validate().unwrap_err()).contains("signals[1].ac1_window"));
+        c.signals[1].indicator = Indicator::Ac1 { window: 2 };
+        assert!(
+            alloc::format!("{}", c.validate().unwrap_err()).contains("signals[1].indicator.window")
+        );
         let mut c = MonitorConfig::preset("cinego").unwrap();
         c.detector_windows = vec![500, 150, 750];
         assert!(c.validate().is_err());

@@ -48,6 +48,28 @@ pub enum Error {
         /// Why it was rejected.
         reason: String,
     },
+    /// The nominal and LOC references of a signal overlap so much that the detectors cannot
+    /// tell nominal flight from LOC (the telemetry does not carry the indicator's critical
+    /// slowing down, e.g. heavily low-pass-filtered rotor speeds).
+    #[error(
+        "nominal and LOC references of `{signal}` overlap: {:.0}% of the nominal E_k is at or \
+         above the LOC reference's lower quartile {loc_quantile:.3} (nominal median \
+         {nominal_median:.3}; allowed: at most {:.0}%)",
+        100.0 * nominal_in_loc,
+        100.0 * limit
+    )]
+    Indistinct {
+        /// Signal label.
+        signal: String,
+        /// Fraction of the nominal mass at or above `loc_quantile`.
+        nominal_in_loc: f64,
+        /// The LOC reference's lower quartile.
+        loc_quantile: f64,
+        /// Median of the nominal reference.
+        nominal_median: f64,
+        /// The largest fraction allowed.
+        limit: f64,
+    },
     /// A profile file is malformed, of an unknown version, or inconsistent.
     #[error("invalid profile: {0}")]
     Profile(String),

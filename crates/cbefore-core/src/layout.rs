@@ -4,7 +4,9 @@
 //! General form (covers hexa/octo frames): motor `j` at body position `(x_j` forward,
 //! `y_j` right`)` with spin `s_j` (+1 clockwise, -1 counter-clockwise seen from above):
 //! `u_p = sum_j -sign(y_j) w_j`, `u_q = sum_j sign(x_j) w_j`, `u_r = sum_j s_j w_j`.
-//! For Betaflight Quad-X this is the paper's eq. 2 exactly. There is deliberately no default
+//! For Betaflight Quad-X this is the paper's eq. 2 exactly. The collective `u_t` is the mean
+//! rotor speed of all motors (a symmetric oscillation, e.g. a resonance flyaway, shows there
+//! and cancels in the differences). There is deliberately no default
 //! layout: PX4/ArduPilot and Betaflight number Quad-X motors differently, and feeding one
 //! order into the other's formula turns the roll signal into a yaw signal.
 
@@ -44,7 +46,7 @@ pub struct Motor {
     pub spin: Spin,
 }
 
-/// The three rotor-speed differences of one sample, in the input's unit.
+/// The three rotor-speed differences and the collective of one sample, in the input's unit.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AxisSignals {
     /// Rolling difference `u_p`.
@@ -53,6 +55,8 @@ pub struct AxisSignals {
     pub pitch: f64,
     /// Yawing difference `u_r`.
     pub yaw: f64,
+    /// Collective `u_t`: mean rotor speed of all motors.
+    pub collective: f64,
 }
 
 /// Which rotor-speed difference an early-warning signal is built from.
@@ -67,28 +71,38 @@ pub enum Axis {
     /// `u_r`.
     #[serde(rename = "u_r")]
     Yaw,
+    /// `u_t`: the collective (mean rotor speed), not a difference.
+    #[serde(rename = "u_t")]
+    Collective,
 }
 
 impl Axis {
-    /// The paper's name of the signal (`u_p`, `u_q`, `u_r`).
+    /// Every axis, in [`Axis::NAMES`] order.
+    pub const ALL: [Axis; 4] = [Axis::Roll, Axis::Pitch, Axis::Yaw, Axis::Collective];
+    /// The names of [`Axis::ALL`].
+    pub const NAMES: [&'static str; 4] = ["u_p", "u_q", "u_r", "u_t"];
+
+    /// The paper's name of the signal (`u_p`, `u_q`, `u_r`; `u_t` for the collective).
     pub fn name(self) -> &'static str {
         match self {
             Axis::Roll => "u_p",
             Axis::Pitch => "u_q",
             Axis::Yaw => "u_r",
+            Axis::Collective => "u_t",
         }
     }
 
-    /// Parses `u_p`/`roll`, `u_q`/`pitch`, `u_r`/`yaw`.
+    /// Parses `u_p`/`roll`, `u_q`/`pitch`, `u_r`/`yaw`, `u_t`/`collective`.
     pub fn from_name(name: &str) -> Result<Self> {
         match name {
             "u_p" | "roll" => Ok(Axis::Roll),
             "u_q" | "pitch" => Ok(Axis::Pitch),
             "u_r" | "yaw" => Ok(Axis::Yaw),
+            "u_t" | "collective" => Ok(Axis::Collective),
             _ => Err(Error::UnknownName {
                 kind: "signal",
                 name: name.to_string(),
-                known: "u_p, u_q, u_r".to_string(),
+                known: Self::NAMES.join(", "),
             }),
         }
     }
@@ -99,6 +113,7 @@ impl Axis {
             Axis::Roll => s.roll,
             Axis::Pitch => s.pitch,
             Axis::Yaw => s.yaw,
+            Axis::Collective => s.collective,
         }
     }
 }
@@ -265,7 +280,8 @@ impl MotorLayout {
         self.motors.len()
     }
 
-    /// Rotor-speed differences of one sample. Non-finite speeds propagate as NaN.
+    /// Rotor-speed differences and collective of one sample. Non-finite speeds propagate as
+    /// NaN.
     pub fn signals(&self, speeds: &[f64]) -> Result<AxisSignals> {
         if speeds.len() != self.motors.len() {
             return Err(Error::MotorCount {
@@ -281,7 +297,9 @@ impl MotorLayout {
             s.roll += w[0] * v;
             s.pitch += w[1] * v;
             s.yaw += w[2] * v;
+            s.collective += v;
         }
+        s.collective /= speeds.len() as f64;
         Ok(s)
     }
 }
@@ -299,6 +317,13 @@ mod tests {
         assert_eq!(s.roll, (100.0 + 1000.0) - (1.0 + 10.0));
         assert_eq!(s.pitch, (10.0 + 1000.0) - (1.0 + 100.0));
         assert_eq!(s.yaw, (1.0 + 1000.0) - (10.0 + 100.0));
+        assert_eq!(s.collective, 1111.0 / 4.0);
+        for (a, n) in Axis::ALL.iter().zip(Axis::NAMES) {
+            assert_eq!(Axis::from_name(n), Ok(*a));
+            assert_eq!(a.name(), n);
+        }
+        assert_eq!(Axis::from_name("collective"), Ok(Axis::Collective));
+        assert_eq!(Axis::Collective.pick(&s), s.collective);
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! Streaming implementation of the Cascaded Bayesian Forecaster (C-BeFore) of
 //! "Critical slowing down for predicting controller induced loss of control in quadrotors":
 //! rotor speeds -> rotor-speed differences ([`layout`]) -> moving-average detrend ([`detrend`])
-//! -> rolling lag-1 autocorrelation ([`ac1`]) -> Bayesian LOC detectors comparing windows of AC1
+//! -> an indicator per signal ([`indicator`]: rolling lag-1 autocorrelation, [`ac1`], or the
+//! modulus of a rolling AR(2) fit's complex roots, [`ar2`]) -> Bayesian LOC detectors comparing windows of AC1
 //! with nominal and LOC references by exact 1-Wasserstein distance ([`reference`], [`detector`])
 //! -> a cascade of window sizes that turns early detections into a time-to-LOC forecast
 //! ([`cascade`]), gated by an activity rule ([`gate`]) and owned by a [`Monitor`].
@@ -42,6 +43,7 @@ pub mod detector;
 pub mod detrend;
 pub mod error;
 pub mod gate;
+pub mod indicator;
 pub mod layout;
 pub mod monitor;
 pub mod profile;
@@ -54,8 +56,9 @@ pub mod stream;
 pub use ac1::{lag1_autocorrelation, Ac1Window};
 pub use ar2::{Ar2Config, Ar2Output, Ar2Status, Ar2Trend, Ar2Window};
 pub use builder::{
-    assumed_loc_reference, ConfigOverrides, ProfileBuilder, ReferenceInput, ReferenceSet,
-    ASSUMED_LOC_RANGE, DEFAULT_MAX_ATOMS,
+    assumed_loc_reference, assumed_loc_reference_for, Ar2Overrides, ConfigOverrides, IndicatorKind,
+    ProfileBuilder, ReferenceInput, ReferenceSet, Separation, ASSUMED_LOC_RANGE, DEFAULT_AR2_LAG_S,
+    DEFAULT_AR2_WINDOW_S, DEFAULT_MAX_ATOMS, LOC_OVERLAP_QUANTILE, MAX_NOMINAL_IN_LOC,
 };
 pub use cascade::{Cascade, CascadeOutput};
 pub use config::{
@@ -66,9 +69,14 @@ pub use detector::{posterior, BayesianDetector, DetectorOutput, SortedWindow};
 pub use detrend::MovingAverageDetrend;
 pub use error::{Error, Result};
 pub use gate::{ActivityGate, GateEvent};
+pub use indicator::{
+    Indicator, IndicatorWindow, AR2_LOC_DAMPING_RATIO, AR2_LOC_MODE_HZ, INDICATOR_KINDS,
+};
 pub use layout::{Axis, AxisSignals, Motor, MotorLayout, Spin, BUILTIN_LAYOUTS};
 pub use monitor::{Monitor, SignalReferences, StepOutput};
-pub use profile::{Profile, MAX_PROFILE_BYTES, PROFILE_FORMAT, PROFILE_VERSION};
+pub use profile::{
+    Profile, MAX_PROFILE_BYTES, PROFILE_FORMAT, PROFILE_VERSION, PROFILE_VERSION_V1,
+};
 pub use reference::{wasserstein_1d, Empirical, Reference, W1Table};
 pub use resample::{
     Arrival, PushOutcome, RateMeter, ResampleMethod, Resampler, ResamplerConfig, ResamplerStats,

@@ -1,6 +1,7 @@
 //! The monitor: rotor speeds in, LOC warning out, one uniform-rate sample per [`Monitor::step`].
 //!
-//! Per sample: layout -> rotor-speed differences -> per signal `E_k` (detrend, AC1) -> per
+//! Per sample: layout -> rotor-speed differences -> per signal `E_k` (detrend, then the signal's
+//! indicator: AC1 or the AR(2) root modulus, [`crate::indicator`]) -> per
 //! (signal, window) Bayesian detector -> per window the mean posterior over the K signals
 //! (eq. 7; only when all K have an output) -> cascade -> state. Nothing is allocated per sample:
 //! every buffer, including the returned [`StepOutput`], is sized at construction.
@@ -9,13 +10,13 @@ use alloc::vec;
 use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
-use crate::ac1::Ac1Window;
 use crate::cascade::Cascade;
 use crate::config::MonitorConfig;
 use crate::detector::{BayesianDetector, SortedWindow};
 use crate::detrend::MovingAverageDetrend;
 use crate::error::{Error, Result};
 use crate::gate::{ActivityGate, GateEvent};
+use crate::indicator::IndicatorWindow;
 use crate::layout::MotorLayout;
 use crate::reference::Reference;
 pub use crate::status::{MonitorState, Reason};
@@ -40,7 +41,7 @@ pub struct StepOutput {
     pub reason: Reason,
     /// Detrended rotor-speed difference of each signal.
     pub detrended: Vec<f64>,
-    /// `E_k` (AC1) of each signal.
+    /// `E_k` (the signal's indicator: AC1 or AR(2) modulus) of each signal.
     pub ews: Vec<f64>,
     /// Prior `P(L)` of each detector (median of the window's non-negative `E_k`, eq. 5),
     /// signal-major like `posterior`; NaN where the detector has no output.
@@ -64,7 +65,7 @@ pub struct StepOutput {
 #[derive(Serialize, Deserialize)]
 struct Snapshot {
     detrend: Vec<MovingAverageDetrend>,
-    ac1: Vec<Ac1Window>,
+    indicators: Vec<IndicatorWindow>,
     windows: Vec<SortedWindow>,
     cascade: Cascade,
     gate: ActivityGate,
@@ -83,7 +84,7 @@ pub struct Monitor {
     layout: MotorLayout,
     references: Vec<SignalReferences>,
     detrend: Vec<MovingAverageDetrend>,
-    ac1: Vec<Ac1Window>,
+    indicators: Vec<IndicatorWindow>,
     detectors: Vec<BayesianDetector>,
     cascade: Cascade,
     gate: ActivityGate,
@@ -124,10 +125,10 @@ impl Monitor {
             .iter()
             .map(|s| MovingAverageDetrend::new(s.detrend_window))
             .collect::<Result<Vec<_>>>()?;
-        let ac1 = config
+        let indicators = config
             .signals
             .iter()
-            .map(|s| Ac1Window::new(s.ac1_window))
+            .map(|s| IndicatorWindow::new(&s.indicator))
             .collect::<Result<Vec<_>>>()?;
         let mut detectors = Vec::with_capacity(k * d);
         for r in &references {
@@ -136,7 +137,11 @@ impl Monitor {
                 detectors.push(BayesianDetector::new(win, min_valid, &r.loc, &r.nominal));
             }
         }
-        let cascade = Cascade::new(&config.detector_windows, config.threshold)?;
+        let cascade = Cascade::with_horizons(
+            &config.detector_windows,
+            config.threshold,
+            &config.horizon_samples(),
+        )?;
         let gate = ActivityGate::new(config.gate, config.sample_rate_hz);
         let out = StepOutput {
             sample: 0,
@@ -157,7 +162,7 @@ impl Monitor {
             layout,
             references,
             detrend,
-            ac1,
+            indicators,
             detectors,
             cascade,
             gate,
@@ -240,8 +245,8 @@ impl Monitor {
         for (k, spec) in self.config.signals.iter().enumerate() {
             let x = spec.signal.pick(&signals);
             let detrended = self.detrend[k].step(x);
-            let e = self.ac1[k].step(detrended);
-            if self.ac1[k].is_flat() {
+            let e = self.indicators[k].step(detrended, mean_abs);
+            if self.indicators[k].is_flat() {
                 self.last_flat[k] = Some(i);
             }
             self.out.detrended[k] = detrended;
@@ -364,7 +369,7 @@ impl Monitor {
 
     fn restart_windows(&mut self) {
         self.detrend.iter_mut().for_each(|d| d.reset());
-        self.ac1.iter_mut().for_each(|a| a.reset());
+        self.indicators.iter_mut().for_each(|a| a.reset());
         self.detectors.iter_mut().for_each(|d| d.reset());
         self.cascade.reset();
         self.aggregates.iter_mut().for_each(|a| *a = None);
@@ -395,7 +400,7 @@ impl Monitor {
     pub fn to_state_bytes(&self) -> Result<Vec<u8>> {
         let snap = Snapshot {
             detrend: self.detrend.clone(),
-            ac1: self.ac1.clone(),
+            indicators: self.indicators.clone(),
             windows: self.detectors.iter().map(|d| d.window().clone()).collect(),
             cascade: self.cascade.clone(),
             gate: self.gate.clone(),
@@ -434,7 +439,7 @@ impl Monitor {
         let k = self.config.signals.len();
         let d = self.config.detector_windows.len();
         if snap.detrend.len() != k
-            || snap.ac1.len() != k
+            || snap.indicators.len() != k
             || snap.windows.len() != k * d
             || snap.aggregates.len() != d
             || snap.last_flat.len() != k
@@ -445,12 +450,11 @@ impl Monitor {
             .config
             .signals
             .iter()
-            .zip(snap.detrend.iter().zip(&snap.ac1))
+            .zip(snap.detrend.iter().zip(&snap.indicators))
         {
             if det.window() != spec.detrend_window
-                || ac.window() != spec.ac1_window
                 || !det.is_consistent()
-                || !ac.is_consistent()
+                || !ac.is_consistent_with(&spec.indicator)
             {
                 return bad("a signal window");
             }
@@ -463,6 +467,7 @@ impl Monitor {
         if !snap.cascade.is_consistent_with(
             &self.config.detector_windows,
             self.config.threshold,
+            &self.config.horizon_samples(),
             snap.next_sample,
         ) {
             return bad("the cascade");
@@ -479,7 +484,7 @@ impl Monitor {
             return bad("the output");
         }
         self.detrend = snap.detrend;
-        self.ac1 = snap.ac1;
+        self.indicators = snap.indicators;
         for (det, w) in self.detectors.iter_mut().zip(snap.windows) {
             det.set_window(w);
         }

@@ -2,15 +2,20 @@
 //! human-readable JSON document that round-trips bit-exactly (shortest round-trip floats).
 //!
 //! ```json
-//! {"format": "cbefore-profile", "version": 1, "name": "...", "config": {...},
+//! {"format": "cbefore-profile", "version": 2, "name": "...", "config": {...},
 //!  "layout": {...}, "references": [{"signal": "u_p/ma25/ac50", "loc": {...}, "nominal": {...}}]}
 //! ```
-//! Unknown versions, unknown fields, oversize documents and inconsistent contents are rejected.
+//! Version 2 gives every signal its indicator (`"indicator": {"kind": "ac1", "window": 50}` or
+//! `{"kind": "ar2_modulus", "window": 625, "lag": 5, ...}`) and may carry
+//! `config.forecast_horizons_s`. Version 1 files (`"ac1_window": 50` per signal, AC1
+//! everywhere) are read as AC1 and written back as version 2. Unknown versions, unknown
+//! fields, oversize documents and inconsistent contents are rejected.
 
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
+use crate::builder::Separation;
 use crate::config::MonitorConfig;
 use crate::error::{Error, Result};
 use crate::layout::MotorLayout;
@@ -18,8 +23,10 @@ use crate::monitor::{Monitor, SignalReferences};
 
 /// Value of the `format` field.
 pub const PROFILE_FORMAT: &str = "cbefore-profile";
-/// The profile version this build reads and writes.
-pub const PROFILE_VERSION: u32 = 1;
+/// The profile version this build writes (it also reads [`PROFILE_VERSION_V1`]).
+pub const PROFILE_VERSION: u32 = 2;
+/// The first version: AC1 on every signal, `ac1_window` per signal.
+pub const PROFILE_VERSION_V1: u32 = 1;
 /// Largest profile document accepted, bytes.
 pub const MAX_PROFILE_BYTES: usize = 32 * 1024 * 1024;
 
@@ -103,7 +110,7 @@ impl Profile {
         }
         if self.version != PROFILE_VERSION {
             return Err(Error::Profile(alloc::format!(
-                "version {} is not supported (this build reads version {PROFILE_VERSION})",
+                "version {} is not supported (this build writes version {PROFILE_VERSION})",
                 self.version
             )));
         }
@@ -146,19 +153,44 @@ impl Profile {
                 "missing or wrong `format` (expected `{PROFILE_FORMAT}`)"
             )));
         }
-        match header.version {
-            Some(PROFILE_VERSION) => {}
+        let p: Profile = match header.version {
+            Some(PROFILE_VERSION) => serde_json::from_str(text),
+            Some(PROFILE_VERSION_V1) => {
+                let mut doc: serde_json::Value = serde_json::from_str(text)
+                    .map_err(|e| Error::Profile(alloc::format!("{e}")))?;
+                upgrade_v1(&mut doc)?;
+                serde_json::from_value(doc)
+            }
             Some(v) => {
                 return Err(Error::Profile(alloc::format!(
-                    "version {v} is not supported (this build reads version {PROFILE_VERSION})"
+                    "version {v} is not supported (this build reads versions \
+                     {PROFILE_VERSION_V1} and {PROFILE_VERSION})"
                 )))
             }
             None => return Err(Error::Profile("missing `version`".to_string())),
         }
-        let p: Profile =
-            serde_json::from_str(text).map_err(|e| Error::Profile(alloc::format!("{e}")))?;
+        .map_err(|e| Error::Profile(alloc::format!("{e}")))?;
         p.validate()?;
         Ok(p)
+    }
+
+    /// How far apart each signal's nominal and LOC references are ([`Separation`]).
+    pub fn separation(&self) -> Vec<Separation> {
+        self.references
+            .iter()
+            .map(|r| Separation::measure(&r.signal, &r.loc, &r.nominal))
+            .collect()
+    }
+
+    /// The measurements, or [`Error::Indistinct`] for the first signal whose nominal
+    /// reference has more than [`crate::MAX_NOMINAL_IN_LOC`] of its mass at or above the LOC
+    /// reference's lower quartile: such a profile cannot tell nominal flight from LOC.
+    pub fn check_separation(&self) -> Result<Vec<Separation>> {
+        let all = self.separation();
+        match all.iter().find(|s| !s.is_separated()) {
+            Some(bad) => Err(bad.error()),
+            None => Ok(all),
+        }
     }
 
     /// Pretty JSON (floats in shortest round-trip form).
@@ -185,4 +217,46 @@ impl Profile {
             self.signal_references(),
         )
     }
+}
+
+/// Rewrites a version-1 document as version 2: each signal's `ac1_window` becomes
+/// `"indicator": {"kind": "ac1", "window": ...}`. Anything else is left for the strict
+/// version-2 parse to judge (so unknown fields are still rejected).
+fn upgrade_v1(doc: &mut serde_json::Value) -> Result<()> {
+    use serde_json::Value;
+    let bad = |what: &str| Error::Profile(alloc::format!("version 1: {what}"));
+    if let Some(v) = doc.get_mut("version") {
+        *v = Value::from(PROFILE_VERSION);
+    }
+    let signals = doc
+        .get_mut("config")
+        .and_then(|c| c.get_mut("signals"))
+        .and_then(Value::as_array_mut)
+        .ok_or_else(|| bad("missing `config.signals`"))?;
+    for (k, s) in signals.iter_mut().enumerate() {
+        let obj = s
+            .as_object_mut()
+            .ok_or_else(|| bad(&alloc::format!("`config.signals[{k}]` is not an object")))?;
+        if obj.contains_key("indicator") {
+            return Err(bad(&alloc::format!(
+                "unknown field `indicator` in `config.signals[{k}]` (indicators are version 2)"
+            )));
+        }
+        let window = obj
+            .remove("ac1_window")
+            .ok_or_else(|| bad(&alloc::format!("missing `config.signals[{k}].ac1_window`")))?;
+        let mut ind = serde_json::Map::new();
+        ind.insert("kind".to_string(), Value::from("ac1"));
+        ind.insert("window".to_string(), window);
+        obj.insert("indicator".to_string(), Value::Object(ind));
+    }
+    if doc
+        .get("config")
+        .is_some_and(|c| c.get("forecast_horizons_s").is_some())
+    {
+        return Err(bad(
+            "unknown field `forecast_horizons_s` in `config` (horizons are version 2)",
+        ));
+    }
+    Ok(())
 }

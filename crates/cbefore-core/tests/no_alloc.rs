@@ -1,16 +1,16 @@
 //! Proves that `Monitor::step` and `StreamMonitor::push` allocate nothing after construction,
 #![allow(unsafe_code)] // only the counting allocator below; the library itself forbids unsafe code
 //! with a counting global allocator (the whole chain: gate, detrend, AC1, sorted windows, W1,
-//! cascade, including inputs that restart windows, NaNs, gaps and too-slow input), and so does
-//! `Ar2Window::step`.
+//! cascade, including inputs that restart windows, NaNs, gaps and too-slow input), with AC1 and
+//! with AR(2) indicators, and so does `Ar2Window::step`.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a harness: failing loudly is the point
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use cbefore_core::{
-    Ar2Config, Ar2Trend, Ar2Window, Monitor, MonitorConfig, MotorLayout, Reference,
-    ResamplerConfig, SignalReferences, StreamMonitor,
+    Ar2Config, Ar2Trend, Ar2Window, Axis, Indicator, Monitor, MonitorConfig, MotorLayout,
+    Reference, ResamplerConfig, SignalReferences, StreamMonitor,
 };
 
 struct Counting;
@@ -35,11 +35,33 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn monitor() -> Monitor {
+    monitor_with(false)
+}
+
+/// The paper's CineGo preset, or AR(2) on u_p and the collective u_t (amplitude floor on,
+/// calibrated forecast horizons) next to AC1 on u_q.
+fn monitor_with(ar2: bool) -> Monitor {
     let mut config = MonitorConfig::preset("cinego").unwrap();
     config.gate.idle_speed = 1000.0;
     config.gate.settle_time_s = 0.1;
+    if ar2 {
+        let c = Ar2Config {
+            min_rms_fraction: 1e-4,
+            ..Ar2Config::default()
+        };
+        config.signals[0].indicator = Indicator::Ar2Modulus(c);
+        config.signals[2].signal = Axis::Collective;
+        config.signals[2].indicator = Indicator::Ar2Modulus(Ar2Config {
+            trend: Ar2Trend::None,
+            ..c
+        });
+        config.forecast_horizons_s = Some(vec![0.9, 0.4, 0.0]);
+    }
+    // The AR(2) modulus of this scenario's nominal part is ~0.55-0.75: a nominal reference
+    // below it, so that the growing oscillation fires the cascade.
+    let shift = if ar2 { 0.3 } else { 0.0 };
     let nominal: Vec<f64> = (0..5000)
-        .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.2)
+        .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.2 - shift)
         .collect();
     let refs = (0..3)
         .map(|_| SignalReferences {
@@ -71,18 +93,20 @@ fn speeds(i: usize) -> [f64; 4] {
 // One test function: the counter is global and the harness runs tests in parallel threads.
 #[test]
 fn no_allocation_after_construction() {
-    step_allocates_nothing();
+    step_allocates_nothing(false);
+    step_allocates_nothing(true);
     stream_push_allocates_nothing();
     ar2_step_allocates_nothing();
 }
 
-fn step_allocates_nothing() {
-    let mut m = monitor();
+fn step_allocates_nothing(ar2: bool) {
+    let mut m = monitor_with(ar2);
     let before = ALLOCS.load(Ordering::Relaxed);
     let mut warned = 0;
     for i in 0..8000 {
         let mut s = speeds(i);
-        if i % 997 == 0 {
+        // A NaN keeps an AR(2) window (625 samples) undefined for 1.25 s: rarer for AR(2).
+        if i % (if ar2 { 3989 } else { 997 }) == 0 {
             s[1] = f64::NAN;
         }
         if (3000..3100).contains(&i) {
@@ -97,7 +121,10 @@ fn step_allocates_nothing() {
     }
     let after = ALLOCS.load(Ordering::Relaxed);
     assert_eq!(after - before, 0, "step allocated {} times", after - before);
-    assert!(warned > 0, "the scenario should exercise the cascade");
+    assert!(
+        warned > 0,
+        "the scenario should exercise the cascade (ar2 {ar2})"
+    );
 }
 
 fn stream_push_allocates_nothing() {

@@ -14,7 +14,7 @@ fn config(rate: f64) -> MonitorConfig {
     let mut c = MonitorConfig::preset("cinego").unwrap();
     c.signals.iter_mut().for_each(|s| {
         s.detrend_window = 5;
-        s.ac1_window = 10;
+        s.indicator = cbefore_core::Indicator::Ac1 { window: 10 };
     });
     c.detector_windows = vec![20, 40, 60];
     c.gate.settle_time_s = 0.0;

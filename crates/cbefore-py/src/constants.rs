@@ -64,6 +64,20 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let events: Vec<&str> = events.iter().map(|e| e.name()).collect();
     m.add("INPUT_EVENTS", pyo3::types::PyTuple::new(py, events)?)?;
     m.add("ASSUMED_LOC_RANGE", core_::ASSUMED_LOC_RANGE)?;
+    m.add(
+        "SIGNAL_NAMES",
+        pyo3::types::PyTuple::new(py, core_::Axis::NAMES)?,
+    )?;
+    m.add(
+        "INDICATOR_KINDS",
+        pyo3::types::PyTuple::new(py, core_::INDICATOR_KINDS)?,
+    )?;
+    m.add("DEFAULT_AR2_WINDOW_S", core_::DEFAULT_AR2_WINDOW_S)?;
+    m.add("DEFAULT_AR2_LAG_S", core_::DEFAULT_AR2_LAG_S)?;
+    m.add("AR2_LOC_DAMPING_RATIO", core_::AR2_LOC_DAMPING_RATIO)?;
+    m.add("AR2_LOC_MODE_HZ", core_::AR2_LOC_MODE_HZ)?;
+    m.add("MAX_NOMINAL_IN_LOC", core_::MAX_NOMINAL_IN_LOC)?;
+    m.add("LOC_OVERLAP_QUANTILE", core_::LOC_OVERLAP_QUANTILE)?;
     m.add("DEFAULT_MAX_ATOMS", core_::DEFAULT_MAX_ATOMS)?;
     m.add(
         "DEFAULT_MIN_VALID_FRACTION",

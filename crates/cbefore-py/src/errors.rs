@@ -7,11 +7,18 @@ pyo3::import_exception!(cbefore.errors, ConfigError);
 pyo3::import_exception!(cbefore.errors, InputError);
 pyo3::import_exception!(cbefore.errors, ProfileError);
 pyo3::import_exception!(cbefore.errors, StateError);
+pyo3::import_exception!(cbefore.errors, ReferencesOverlapError);
 
 /// Converts a core error into the matching `cbefore.errors` exception.
 pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
+        Error::Indistinct {
+            signal,
+            nominal_in_loc,
+            limit,
+            ..
+        } => ReferencesOverlapError::new_err((msg, signal, nominal_in_loc, limit)),
         Error::InvalidConfig { .. } | Error::UnknownName { .. } | Error::Reference { .. } => {
             ConfigError::new_err(msg)
         }

@@ -233,12 +233,18 @@ impl Profile {
     /// are compressed to `max_atoms` equal-mass atoms (default `DEFAULT_MAX_ATOMS`; 0 keeps
     /// every sample). `rate_hz` rescales every window to another telemetry rate, keeping its
     /// duration. Keyword overrides change single fields; `signals` picks the rotor-speed
-    /// differences (`u_p`, `u_q`, `u_r`) to stack.
+    /// differences (`u_p`, `u_q`, `u_r`) or the collective `u_t` to stack. `indicator`
+    /// (`ac1`, the presets', or `ar2`) is set on every signal, with `ar2_window_s`,
+    /// `ar2_lag_s` (seconds), `ar2_trend` (`constant`/`none`) and `ar2_min_rms_fraction` for
+    /// `ar2`; without `loc` each signal gets its indicator's assumed LOC reference.
+    /// `forecast_horizons_s` (one per detector window, the last 0) replaces the paper's
+    /// `(D_d - D_w) / rate`.
     #[staticmethod]
     #[pyo3(signature = (preset, *, layout, nominal, loc=None, rate_hz=None, name=None,
         threshold=None, detector_windows=None, detrend_window=None, ac1_window=None, signals=None,
         idle_speed=None, settle_time_s=None, use_armed_flag=None, min_valid_fraction=None,
-        max_atoms=None, provenance=None))]
+        max_atoms=None, provenance=None, indicator=None, ar2_window_s=None, ar2_lag_s=None,
+        ar2_trend=None, ar2_min_rms_fraction=None, forecast_horizons_s=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_preset(
         preset: &str,
@@ -258,8 +264,28 @@ impl Profile {
         min_valid_fraction: Option<f64>,
         max_atoms: Option<usize>,
         provenance: Option<String>,
+        indicator: Option<String>,
+        ar2_window_s: Option<f64>,
+        ar2_lag_s: Option<f64>,
+        ar2_trend: Option<String>,
+        ar2_min_rms_fraction: Option<f64>,
+        forecast_horizons_s: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let overrides = core_::ConfigOverrides {
+            indicator: indicator
+                .map(|n| core_::IndicatorKind::from_name(&n))
+                .transpose()
+                .py()?,
+            ar2: core_::Ar2Overrides {
+                window_s: ar2_window_s,
+                lag_s: ar2_lag_s,
+                trend: ar2_trend
+                    .map(|n| core_::Ar2Trend::from_name(&n))
+                    .transpose()
+                    .py()?,
+                min_rms_fraction: ar2_min_rms_fraction,
+            },
+            forecast_horizons_s,
             rate_hz,
             threshold,
             detector_windows: detector_windows
@@ -354,15 +380,73 @@ impl Profile {
             .collect()
     }
 
-    /// `(signal, detrend_window, ac1_window)` per signal.
+    /// `(signal, detrend_window, indicator_window)` per signal (the indicator window is the
+    /// AC1 `W_AC` or the AR(2) `N`, samples; see `indicators` for the kind).
     #[getter]
     fn ews_specs(&self) -> Vec<(&'static str, usize, usize)> {
         self.inner
             .config
             .signals
             .iter()
-            .map(|s| (s.signal.name(), s.detrend_window, s.ac1_window))
+            .map(|s| (s.signal.name(), s.detrend_window, s.indicator.window()))
             .collect()
+    }
+
+    /// The indicator of each signal as a dict: `kind` (`ac1` or `ar2_modulus`), `window`
+    /// (samples) and, for `ar2_modulus`, `lag` (samples), `trend`, `min_rms_fraction`.
+    #[getter]
+    fn indicators<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, pyo3::types::PyDict>>> {
+        self.inner
+            .config
+            .signals
+            .iter()
+            .map(|s| {
+                let d = pyo3::types::PyDict::new(py);
+                d.set_item("kind", s.indicator.kind())?;
+                d.set_item("window", s.indicator.window())?;
+                if let core_::Indicator::Ar2Modulus(c) = &s.indicator {
+                    d.set_item("lag", c.lag)?;
+                    d.set_item("trend", c.trend.name())?;
+                    d.set_item("min_rms_fraction", c.min_rms_fraction)?;
+                }
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Forecast horizon of each detector window, s: the configured ones, or the paper's
+    /// `(D_d - D_w) / rate` (the last is 0).
+    #[getter]
+    fn forecast_horizons_s(&self) -> Vec<f64> {
+        let c = &self.inner.config;
+        match &c.forecast_horizons_s {
+            Some(given) => given.clone(),
+            None => c
+                .horizon_samples()
+                .iter()
+                .map(|&v| v as f64 / c.sample_rate_hz)
+                .chain([0.0])
+                .collect(),
+        }
+    }
+
+    /// The core's overlap measure per signal: `(signal, loc_quantile, nominal_in_loc,
+    /// nominal_median)`, the fraction of the nominal reference at or above the LOC
+    /// reference's `LOC_OVERLAP_QUANTILE` quantile.
+    fn separation(&self) -> Vec<(String, f64, f64, f64)> {
+        self.inner
+            .separation()
+            .into_iter()
+            .map(|s| (s.signal, s.loc_quantile, s.nominal_in_loc, s.nominal_median))
+            .collect()
+    }
+
+    /// Raises `ReferencesOverlapError` for the first signal whose nominal reference has more
+    /// than `MAX_NOMINAL_IN_LOC` of its mass in the LOC reference's range; returns
+    /// `separation()` otherwise.
+    fn check_separation(&self) -> PyResult<Vec<(String, f64, f64, f64)>> {
+        self.inner.check_separation().py()?;
+        Ok(self.separation())
     }
 
     /// Samples from activation until every detector reports.
