@@ -12,7 +12,8 @@ LOC-now detection and for detectors that do not forecast).
 * Nominal flight: **TN** without any warning in the whole flight, else **SysID FP**.
 * Flyaway flight (own category, not in Table 4): **detected** if the first warning starts
   before ``flyaway_time_s`` (and not before the manoeuvre), **early** if before the
-  manoeuvre, else **missed**.
+  manoeuvre, else **missed**; lead (detected): ``flyaway_time_s - t_detect``
+  (:mod:`cbefore.evaluation.flyaway`).
 * Forecast error (TP): ``t_detect + dt_LOC - t_LOC``; lead time (TP): ``t_LOC - t_detect``;
   attitude at the first warning (TP): ``max(|roll|, |pitch|)`` at the last attitude sample at
   or before ``t_detect``.
@@ -27,6 +28,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from cbefore.evaluation.flyaway import flyaway_leads, flyaway_outcome
 
 __all__ = [
     "OUTCOMES",
@@ -175,9 +178,7 @@ def classify(
     early = start is not None and t_on.size > 0 and bool(t_on[0] < start)
     in_time = t_on.size > 0 and bool(t_on[0] < end)
     if category == "flyaway":
-        out.outcome = (
-            "flyaway_early" if early else "flyaway_detected" if in_time else "flyaway_missed"
-        )
+        out.outcome, out.lead_time_s = flyaway_outcome(out.first_warning_s, start, end)
         return out
     if early:
         out.outcome = "early_FP"
@@ -219,6 +220,8 @@ class MethodSummary:
     n_flyaway: int = 0
     flyaway_detected: int = 0
     flyaway_early: int = 0
+    flyaway_lead_median_s: float | None = None
+    flyaway_lead_min_s: float | None = None
     skipped: int = 0
     notes: list[str] = field(default_factory=list)
 
@@ -233,6 +236,7 @@ def summarise(outcomes: Iterable[FlightOutcome], method: str) -> MethodSummary:
     errs: list[float] = []
     leads: list[float] = []
     atts: list[float] = []
+    flyaways: list[FlightOutcome] = []
     for o in outcomes:
         if o.method != method:
             continue
@@ -263,6 +267,8 @@ def summarise(outcomes: Iterable[FlightOutcome], method: str) -> MethodSummary:
             s.n_flyaway += 1
             s.flyaway_detected += int(o.outcome == "flyaway_detected")
             s.flyaway_early += int(o.outcome == "flyaway_early")
+            flyaways.append(o)
+    s.flyaway_lead_median_s, s.flyaway_lead_min_s = flyaway_leads(flyaways)
     if errs:
         e = np.asarray(errs)
         s.error_mean_s = float(e.mean())

@@ -36,6 +36,7 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "lead time median / min, s",
     "attitude at 1st warning median / p75, deg",
     "flyaway detected (early)",
+    "flyaway lead median / min, s",
 )
 
 
@@ -59,6 +60,11 @@ def table_rows(summaries: Sequence[MethodSummary]) -> list[list[str]]:
             else "–"
         )
         fly = f"{s.flyaway_detected}/{s.n_flyaway} ({s.flyaway_early})" if s.n_flyaway else "–"
+        fly_lead = (
+            f"{_f(s.flyaway_lead_median_s, 2)} / {_f(s.flyaway_lead_min_s, 2)}"
+            if s.flyaway_lead_median_s is not None
+            else "–"
+        )
         rows.append(
             [
                 s.method + (f" ({s.skipped} skipped)" if s.skipped else ""),
@@ -72,6 +78,7 @@ def table_rows(summaries: Sequence[MethodSummary]) -> list[list[str]]:
                 lead,
                 att,
                 fly,
+                fly_lead,
             ]
         )
     return rows
