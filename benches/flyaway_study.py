@@ -104,9 +104,7 @@ def study(platform: str, seeds: list[int]) -> dict[str, object]:
         nom = np.concatenate([fl.values[key][fl.t >= WARMUP_S] for fl in nominal])
         nom = nom[np.isfinite(nom)]
         thr = float(np.percentile(nom, 99.9))
-        nom_over = sum(
-            bool(np.any(fl.values[key][fl.t >= WARMUP_S] > thr)) for fl in nominal
-        )
+        nom_over = sum(bool(np.any(fl.values[key][fl.t >= WARMUP_S] > thr)) for fl in nominal)
         leads: list[float] = []
         before: list[float] = []
         for fl in labelled:

@@ -52,10 +52,15 @@ def do_record(force: bool, instances: list[int]) -> None:
 
     def one(job: tuple[int, tuple[str, int]]) -> record.FlightRecord:
         k, (r, s) = job
-        return record.fly(record.RECIPES[r], s, instances[k % len(instances)], DATA, flight_name(r, s))
+        return record.fly(
+            record.RECIPES[r], s, instances[k % len(instances)], DATA, flight_name(r, s)
+        )
 
     # instance k serves jobs k, k+n, ...: never two flights on one instance at a time
-    lanes = [[(k, j) for k, j in enumerate(todo) if k % len(instances) == i] for i in range(len(instances))]
+    lanes = [
+        [(k, j) for k, j in enumerate(todo) if k % len(instances) == i]
+        for i in range(len(instances))
+    ]
     with ThreadPoolExecutor(len(instances)) as pool:
         for recs in pool.map(lambda lane: [one(j) for j in lane], lanes):
             for rec in recs:
@@ -78,31 +83,41 @@ def do_label() -> None:
             "manoeuvre_start_s": _r(lab.onset_s),
             "flyaway_time_s": _r(lab.flyaway_time_s),
         }
-        (DATA / f"{name}.tlog.labels.json").write_text(json.dumps({"labels": labels}, indent=1) + "\n")
+        (DATA / f"{name}.tlog.labels.json").write_text(
+            json.dumps({"labels": labels}, indent=1) + "\n"
+        )
         outcome = (
-            "flyaway (climb)" if lab.flyaway_time_s is not None
-            else "altitude loss (sink), no flyaway" if lab.altitude_loss_time_s is not None
+            "flyaway (climb)"
+            if lab.flyaway_time_s is not None
+            else "altitude loss (sink), no flyaway"
+            if lab.altitude_loss_time_s is not None
             else "no flyaway (altitude held within 3 m)"
         ) + (", then ground contact" if lab.ground_contact_s is not None else "")
-        flights.append({
-            "file": tlog.name,
-            "recipe": recipe.name,
-            "recipe_note": recipe.note,
-            "expected_flyaway": recipe.expect_flyaway,
-            "seed": rec["seed"],
-            "split": SEEDS[rec["seed"]],
-            "parameters_before_takeoff": {"SIM_VIB_MOT_MAX": 250.0, **rec["wind"], **recipe.pre},
-            "parameters_at_onset": {k: rec["params"][k] for k in recipe.onset},
-            "parameters_acknowledged": rec["params_acked"],
-            "commanded_alt_m": record.COMMANDED_ALT_M,
-            "outcome": outcome,
-            "altitude_loss_time_s": _r(lab.altitude_loss_time_s),
-            "ground_contact_time_s": _r(lab.ground_contact_s),
-            "max_above_commanded_m": _r(lab.max_above_commanded_m),
-            "min_above_commanded_m": _r(lab.min_above_commanded_m),
-            "size_bytes": tlog.stat().st_size,
-            "labels": labels,
-        })
+        flights.append(
+            {
+                "file": tlog.name,
+                "recipe": recipe.name,
+                "recipe_note": recipe.note,
+                "expected_flyaway": recipe.expect_flyaway,
+                "seed": rec["seed"],
+                "split": SEEDS[rec["seed"]],
+                "parameters_before_takeoff": {
+                    "SIM_VIB_MOT_MAX": 250.0,
+                    **rec["wind"],
+                    **recipe.pre,
+                },
+                "parameters_at_onset": {k: rec["params"][k] for k in recipe.onset},
+                "parameters_acknowledged": rec["params_acked"],
+                "commanded_alt_m": record.COMMANDED_ALT_M,
+                "outcome": outcome,
+                "altitude_loss_time_s": _r(lab.altitude_loss_time_s),
+                "ground_contact_time_s": _r(lab.ground_contact_s),
+                "max_above_commanded_m": _r(lab.max_above_commanded_m),
+                "min_above_commanded_m": _r(lab.min_above_commanded_m),
+                "size_bytes": tlog.stat().st_size,
+                "labels": labels,
+            }
+        )
     doc = {
         "description": (
             "ArduCopter 4.7.0-dev SITL (../shared/sitl) hovering in GUIDED at the commanded "

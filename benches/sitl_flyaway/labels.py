@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from cbefore.sources import read_log  # noqa: E402
+from cbefore.sources import read_log
 
 LABEL_MARGIN_M = 3.0
 #: True altitude above home below which the copter is on the ground (a crash, after the onset).
@@ -72,9 +72,13 @@ def true_altitude(path: str | os.PathLike[str], onset_params: set[str]) -> TrueA
                 home = alt[-1] if alt else None
             elif armed_at is not None and disarmed is None and not msg.base_mode & 128:
                 disarmed = t - first
-        elif kind == "PARAM_VALUE" and armed_at is not None and onset is None:
-            if msg.param_id in onset_params:
-                onset = t - first
+        elif (
+            kind == "PARAM_VALUE"
+            and armed_at is not None
+            and onset is None
+            and msg.param_id in onset_params
+        ):
+            onset = t - first
     if armed_at is None or home is None:
         raise ValueError(f"{path}: no SIM_STATE before arming, or never armed")
     end = disarmed if disarmed is not None else (recv[-1] if recv else armed_at)

@@ -29,9 +29,11 @@ from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # ESC_TELEMETRY_* are MAVLink 2 messages
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-SITL_DIR = Path(os.environ.get("CBEFORE_SITL_DIR", Path(__file__).resolve().parents[3] / "shared" / "sitl"))
+SITL_DIR = Path(
+    os.environ.get("CBEFORE_SITL_DIR", Path(__file__).resolve().parents[3] / "shared" / "sitl")
+)
 COMMANDED_ALT_M = 15.0
 HOVER_S = 10.0
 WATCH_S = 30.0
@@ -58,14 +60,26 @@ RECIPES: dict[str, Recipe] = {
         Recipe(
             "vibz-clip",
             {"INS_ACCEL_FILTER": 20.0},
-            {"SIM_VIB_FREQ_X": 0.0, "SIM_VIB_FREQ_Y": 0.0, "SIM_VIB_FREQ_Z": 190.0, "SIM_ACC1_RND": 200.0, "SIM_ACC2_RND": 200.0},
+            {
+                "SIM_VIB_FREQ_X": 0.0,
+                "SIM_VIB_FREQ_Y": 0.0,
+                "SIM_VIB_FREQ_Z": 190.0,
+                "SIM_ACC1_RND": 200.0,
+                "SIM_ACC2_RND": 200.0,
+            },
             "z vibration above the accelerometer range: clipping",
             True,
         ),
         Recipe(
             "vibxyz-clip",
             {"INS_ACCEL_FILTER": 20.0},
-            {"SIM_VIB_FREQ_X": 170.0, "SIM_VIB_FREQ_Y": 180.0, "SIM_VIB_FREQ_Z": 190.0, "SIM_ACC1_RND": 200.0, "SIM_ACC2_RND": 200.0},
+            {
+                "SIM_VIB_FREQ_X": 170.0,
+                "SIM_VIB_FREQ_Y": 180.0,
+                "SIM_VIB_FREQ_Z": 190.0,
+                "SIM_ACC1_RND": 200.0,
+                "SIM_ACC2_RND": 200.0,
+            },
             "vibration on all three axes above the accelerometer range",
             True,
         ),
@@ -79,21 +93,39 @@ RECIPES: dict[str, Recipe] = {
         Recipe(
             "vibxyz-alias",
             {"INS_ACCEL_FILTER": 80.0, "INS_GYRO_FILTER": 80.0},
-            {"SIM_VIB_FREQ_X": 995.0, "SIM_VIB_FREQ_Y": 1003.0, "SIM_VIB_FREQ_Z": 1002.0, "SIM_ACC1_RND": 60.0, "SIM_ACC2_RND": 60.0},
+            {
+                "SIM_VIB_FREQ_X": 995.0,
+                "SIM_VIB_FREQ_Y": 1003.0,
+                "SIM_VIB_FREQ_Z": 1002.0,
+                "SIM_ACC1_RND": 60.0,
+                "SIM_ACC2_RND": 60.0,
+            },
             "vibration near the sample rate, filters opened: aliasing to a few Hz",
             True,
         ),
         Recipe(
             "vibz-sub",
             {"INS_ACCEL_FILTER": 20.0},
-            {"SIM_VIB_FREQ_X": 0.0, "SIM_VIB_FREQ_Y": 0.0, "SIM_VIB_FREQ_Z": 190.0, "SIM_ACC1_RND": 20.0, "SIM_ACC2_RND": 20.0},
+            {
+                "SIM_VIB_FREQ_X": 0.0,
+                "SIM_VIB_FREQ_Y": 0.0,
+                "SIM_VIB_FREQ_Z": 190.0,
+                "SIM_ACC1_RND": 20.0,
+                "SIM_ACC2_RND": 20.0,
+            },
             "z vibration well inside the range: nominal control",
             False,
         ),
         Recipe(
             "vibxyz-sub",
             {"INS_ACCEL_FILTER": 20.0},
-            {"SIM_VIB_FREQ_X": 170.0, "SIM_VIB_FREQ_Y": 180.0, "SIM_VIB_FREQ_Z": 190.0, "SIM_ACC1_RND": 10.0, "SIM_ACC2_RND": 10.0},
+            {
+                "SIM_VIB_FREQ_X": 170.0,
+                "SIM_VIB_FREQ_Y": 180.0,
+                "SIM_VIB_FREQ_Z": 190.0,
+                "SIM_ACC1_RND": 10.0,
+                "SIM_ACC2_RND": 10.0,
+            },
             "three-axis vibration, small: nominal control",
             False,
         ),
@@ -123,7 +155,10 @@ def seeded_params(recipe: Recipe, seed: int) -> tuple[dict[str, float], dict[str
         k: (round(v * rng.uniform(0.97, 1.03), 1) if k.startswith("SIM_VIB_FREQ") and v > 0 else v)
         for k, v in recipe.onset.items()
     }
-    wind = {"SIM_WIND_SPD": round(rng.uniform(1.0, 4.0), 2), "SIM_WIND_DIR": round(rng.uniform(0, 360), 1)}
+    wind = {
+        "SIM_WIND_SPD": round(rng.uniform(1.0, 4.0), 2),
+        "SIM_WIND_DIR": round(rng.uniform(0, 360), 1),
+    }
     return onset, wind
 
 
@@ -133,8 +168,13 @@ class Gcs:
     def __init__(self, url: str, tlog: Path) -> None:
         for _ in range(120):
             try:
-                self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190,
-                                                    dialect="ardupilotmega", autoreconnect=False)
+                self.m = mavutil.mavlink_connection(
+                    url,
+                    source_system=255,
+                    source_component=190,
+                    dialect="ardupilotmega",
+                    autoreconnect=False,
+                )
                 break
             except OSError:
                 time.sleep(0.5)
@@ -156,7 +196,9 @@ class Gcs:
         while time.monotonic() < end:
             now = time.monotonic()
             if now - self._hb >= 1.0:
-                self.m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self.m.mav.heartbeat_send(
+                    mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+                )
                 self._hb = now
             msg = self.m.recv_match(blocking=True, timeout=0.02)
             while msg is not None:
@@ -192,7 +234,9 @@ class Gcs:
     def set_param(self, name: str, value: float) -> float | None:
         for _ in range(5):
             self.pv.pop(name, None)
-            self.m.mav.param_set_send(1, 1, name.encode(), float(value), mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+            self.m.mav.param_set_send(
+                1, 1, name.encode(), float(value), mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+            )
             if self.pump(1.0, lambda: name in self.pv):
                 return self.pv[name]
         return None
@@ -203,21 +247,53 @@ class Gcs:
 
     def hold(self, alt: float) -> None:
         """GUIDED position target: here (0, 0) at ``alt`` m above home."""
-        self.m.mav.set_position_target_local_ned_send(0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED,
-                                                      0b110111111000, 0, 0, -alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        self.m.mav.set_position_target_local_ned_send(
+            0,
+            1,
+            1,
+            mavutil.mavlink.MAV_FRAME_LOCAL_NED,
+            0b110111111000,
+            0,
+            0,
+            -alt,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
 
 
 def _start_sitl(instance: int, workdir: Path) -> subprocess.Popen[bytes]:
-    cmd = [str(SITL_DIR / "arducopter"), "--model", "quad", "--speedup", "1",
-           "--defaults", str(SITL_DIR / "copter.parm"), f"-I{instance}", "-w"]
-    return subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    cmd = [
+        str(SITL_DIR / "arducopter"),
+        "--model",
+        "quad",
+        "--speedup",
+        "1",
+        "--defaults",
+        str(SITL_DIR / "copter.parm"),
+        f"-I{instance}",
+        "-w",
+    ]
+    return subprocess.Popen(
+        cmd,
+        cwd=workdir,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def fly(recipe: Recipe, seed: int, instance: int, out: Path, name: str) -> FlightRecord:
     """Runs SITL instance ``instance``, flies ``recipe`` with ``seed``, writes ``out/name.tlog``."""
     onset, wind = seeded_params(recipe, seed)
-    rec = FlightRecord(name=name, recipe=recipe.name, seed=seed, params={**recipe.pre, **onset}, wind=wind)
+    rec = FlightRecord(
+        name=name, recipe=recipe.name, seed=seed, params={**recipe.pre, **onset}, wind=wind
+    )
     workdir = Path(tempfile.mkdtemp(prefix=f"flyaway-I{instance}-"))
     proc = _start_sitl(instance, workdir)
     try:
@@ -241,7 +317,9 @@ def _ev(g: Gcs, rec: FlightRecord, ev: str, **kw: Any) -> None:
     print(f"[{rec.name} tb={g.tb}] {ev} {kw}", flush=True)
 
 
-def _flight(g: Gcs, recipe: Recipe, onset: dict[str, float], wind: dict[str, float], rec: FlightRecord) -> None:
+def _flight(
+    g: Gcs, recipe: Recipe, onset: dict[str, float], wind: dict[str, float], rec: FlightRecord
+) -> None:
     ml = mavutil.mavlink
     g.pump(3.0, lambda: g.tb is not None)
     g.m.wait_heartbeat(timeout=30)
@@ -275,6 +353,7 @@ def _flight(g: Gcs, recipe: Recipe, onset: dict[str, float], wind: dict[str, flo
     rec.onset_tb_s = g.tb
     for k, v in onset.items():
         rec.params_acked[k] = g.set_param(k, v)
+
     def stop() -> bool:
         above = _above(g)
         return above < 1.0 or above > COMMANDED_ALT_M + LABEL_ABOVE_M

@@ -47,9 +47,7 @@ def flyaway_leads(rows: Iterable[_Row]) -> tuple[float | None, float | None]:
     """``(median, min)`` lead over the ``flyaway_detected`` rows, seconds; ``(None, None)``
     without any."""
     leads = [
-        r.lead_time_s
-        for r in rows
-        if r.outcome == "flyaway_detected" and r.lead_time_s is not None
+        r.lead_time_s for r in rows if r.outcome == "flyaway_detected" and r.lead_time_s is not None
     ]
     if not leads:
         return None, None
