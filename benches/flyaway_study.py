@@ -1,6 +1,6 @@
 """Which indicator moves before a simulated resonance flyaway, on which signal, how early.
 
-    python benches/flyaway_study.py [--seeds 1000-1009] [--json out.json]
+    python benches/flyaway_study.py [--seeds 1000-1009] [--json out.json] [--sitl]
 
 Calibration seeds only (the evaluation uses seeds 0..; docs/results). For each platform, the
 project simulator's ``flyaway`` and ``nominal`` flights of the same seeds; per signal (``u_p``,
@@ -18,7 +18,9 @@ maximum is no use: AC1 reaches 1.0 on every platform's aggressive nominal flight
 *crosses* at the first sample after its manoeuvre start (resonance onset) above the threshold;
 lead = flyaway label - crossing.
 Also: the indicator's median over the last 0.5 s before the label against the nominal median.
-The simulator is not changed; this reads its flights.
+The simulator is not changed; this reads its flights. ``--sitl`` adds the same table for the
+ArduCopter SITL vibration flyaways (benches/sitl_flyaway.py), thresholds from the shared SITL
+nominal tlogs.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import argparse
 import json
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -34,17 +37,21 @@ import numpy.typing as npt
 import cbefore
 from cbefore.profiles import builtin_profile
 from cbefore.sim import LAYOUT, simulate
+from cbefore.sources import read_log
 
 F = npt.NDArray[np.float64]
 SIGNALS = ("u_p", "u_q", "u_r", "u_t")
 INDICATORS = ("ac1", "ar2 L5", "ar2 L1", "logvar")
 WARMUP_S = 1.0
 PLATFORM_PRESETS = {"cinego": "cinego", "datacan75": "datacan75"}
+SITL_RATE_HZ = 200.0
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_SITL = ROOT.parent / "shared" / "data" / "sitl"
 
 
-def signals_of(rpm: F) -> dict[str, F]:
+def signals_of(rpm: F, layout: str = LAYOUT) -> dict[str, F]:
     """The three rotor-speed differences and the collective (mean rotor speed)."""
-    u = cbefore.rotor_speed_differences(rpm, LAYOUT)
+    u = cbefore.rotor_speed_differences(rpm, layout)
     return {"u_p": u[:, 0], "u_q": u[:, 1], "u_r": u[:, 2], "u_t": rpm.mean(axis=1)}
 
 
@@ -83,28 +90,75 @@ class FlightIndicators:
     values: dict[tuple[str, str], F]
 
 
+def _indicators(
+    t: F, rpm: F, start: float, label: float | None, preset: str, layout: str, rate: float
+) -> FlightIndicators:
+    prof = builtin_profile(preset, layout=layout, rate_hz=rate)
+    _, ma, ac = prof.ews_specs[0]
+    level = np.abs(rpm).mean(axis=1)
+    values = {}
+    for sig, x in signals_of(rpm, layout).items():
+        for ind, v in indicators_of(x, level, ma, ac, rate).items():
+            values[(sig, ind)] = v
+    return FlightIndicators(t, start, label, values)
+
+
 def run_flight(scenario: str, platform: str, seed: int) -> FlightIndicators:
     f = simulate(scenario, platform, seed)
-    prof = builtin_profile(PLATFORM_PRESETS[platform], layout=LAYOUT)
-    _, ma, ac = prof.ews_specs[0]
-    level = np.abs(f.rpm).mean(axis=1)
-    values = {}
-    for sig, x in signals_of(f.rpm).items():
-        for ind, v in indicators_of(x, level, ma, ac, f.rate_hz).items():
-            values[(sig, ind)] = v
-    return FlightIndicators(f.t_s, f.manoeuvre_start_s, f.flyaway_time_s, values)
+    # a nominal flight's thresholds use it all after the warm-up, not only its manoeuvres
+    start = 0.0 if scenario == "nominal" else f.manoeuvre_start_s
+    return _indicators(
+        f.t_s, f.rpm, start, f.flyaway_time_s, PLATFORM_PRESETS[platform], LAYOUT, f.rate_hz
+    )
+
+
+def _sitl_flight(path: Path, start: float | None, label: float | None) -> FlightIndicators:
+    log = read_log(str(path))[0]
+    flying = np.flatnonzero(log.rpm.mean(axis=1) > 0)
+    # nominal: from 5 s after the motors spin up (take-off) to 5 s before they stop
+    t0 = float(log.t_s[flying[0]]) + 5.0 if start is None else start
+    keep = log.t_s <= float(log.t_s[flying[-1]]) - (5.0 if start is None else 0.0)
+    return _indicators(
+        log.t_s[keep], log.rpm[keep], t0, label, "cinego", "ardupilot-quadx", SITL_RATE_HZ
+    )
+
+
+def study_sitl(manifest: Path, data: Path, nominal: list[Path]) -> dict[str, object]:
+    """The same table on the ArduCopter SITL flights of ``manifest`` (``data/sitl-flyaway``),
+    thresholds from the shared SITL nominal tlogs (cinego windows rescaled to 200 Hz)."""
+    doc = json.loads(manifest.read_text())
+    fly = [
+        _sitl_flight(
+            data / f["file"], f["labels"]["manoeuvre_start_s"], f["labels"]["flyaway_time_s"]
+        )
+        for f in doc["flights"]
+        if f["labels"]["flyaway_time_s"] is not None
+    ]
+    return compare("ArduCopter SITL", [0], [_sitl_flight(p, None, None) for p in nominal], fly)
 
 
 def study(platform: str, seeds: list[int]) -> dict[str, object]:
     nominal = [run_flight("nominal", platform, s) for s in seeds]
     flyaway = [run_flight("flyaway", platform, s) for s in seeds]
+    return compare(platform, seeds, nominal, flyaway)
+
+
+def compare(
+    name: str, seeds: list[int], nominal: list[FlightIndicators], flyaway: list[FlightIndicators]
+) -> dict[str, object]:
+    """The table rows: thresholds from ``nominal`` (values at t >= WARMUP_S, or from each
+    flight's ``start_s`` when it is later), crossings on the labelled ``flyaway`` flights."""
     labelled = [f for f in flyaway if f.label_s is not None]
     rows = []
+
+    def nominal_part(fl: FlightIndicators, key: tuple[str, str]) -> F:
+        return fl.values[key][fl.t >= max(WARMUP_S, fl.start_s)]
+
     for key in [(s, i) for s in SIGNALS for i in INDICATORS]:
-        nom = np.concatenate([fl.values[key][fl.t >= WARMUP_S] for fl in nominal])
+        nom = np.concatenate([nominal_part(fl, key) for fl in nominal])
         nom = nom[np.isfinite(nom)]
         thr = float(np.percentile(nom, 99.9))
-        nom_over = sum(bool(np.any(fl.values[key][fl.t >= WARMUP_S] > thr)) for fl in nominal)
+        nom_over = sum(bool(np.any(nominal_part(fl, key) > thr)) for fl in nominal)
         leads: list[float] = []
         before: list[float] = []
         for fl in labelled:
@@ -132,7 +186,7 @@ def study(platform: str, seeds: list[int]) -> dict[str, object]:
         )
     gaps = [fl.label_s - fl.start_s for fl in labelled if fl.label_s is not None]
     return {
-        "platform": platform,
+        "platform": name,
         "seeds": seeds,
         "n_flyaway_labelled": len(labelled),
         "onset_to_label_median_s": float(np.median(gaps)) if gaps else None,
@@ -169,10 +223,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="1000-1009", help="calibration seeds, a-b")
     ap.add_argument("--platform", action="append", choices=sorted(PLATFORM_PRESETS))
     ap.add_argument("--json", help="write the numbers here too")
+    ap.add_argument(
+        "--sitl",
+        action="store_true",
+        help="also the ArduCopter SITL flyaways of docs/results/sitl_flyaway_manifest.json",
+    )
     a = ap.parse_args(argv)
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi or lo) + 1))
     out = [study(p, seeds) for p in a.platform or sorted(PLATFORM_PRESETS)]
+    if a.sitl:
+        nominal = sorted(SHARED_SITL.glob("*nominal*.tlog"))
+        out.append(
+            study_sitl(
+                ROOT / "docs/results/sitl_flyaway_manifest.json",
+                ROOT / "data/sitl-flyaway",
+                nominal,
+            )
+        )
     for r in out:
         print(table(r))
         print()

@@ -40,14 +40,15 @@ def flight_name(recipe: str, seed: int) -> str:
     return f"ardupilot-copter-4.7dev-sitl-{recipe}-seed{seed}"
 
 
-def do_record(force: bool, instances: list[int]) -> None:
+def do_record(force: bool, instances: list[int], only: list[str] | None = None) -> None:
     DATA.mkdir(parents=True, exist_ok=True)
     done = json.loads(RECORDS.read_text()) if RECORDS.exists() else {}
     todo = [
         (r, s)
         for r in record.RECIPES
         for s in SEEDS
-        if force or not (DATA / f"{flight_name(r, s)}.tlog").exists()
+        if (only is None or r in only)
+        and force or not (DATA / f"{flight_name(r, s)}.tlog").exists()
     ]
 
     def one(job: tuple[int, tuple[str, int]]) -> record.FlightRecord:
@@ -141,9 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("step", nargs="?", default="all", choices=["all", "record", "label", "score"])
     ap.add_argument("--force", action="store_true", help="re-record existing tlogs")
     ap.add_argument("--instances", default="5,6", help="SITL -I numbers to use")
+    ap.add_argument("--recipes", help="comma-separated recipes to record (default: all)")
     a = ap.parse_args(argv)
     if a.step in ("all", "record"):
-        do_record(a.force, [int(i) for i in a.instances.split(",")])
+        only = a.recipes.split(",") if a.recipes else None
+        do_record(a.force, [int(i) for i in a.instances.split(",")], only)
     if a.step in ("all", "label"):
         do_label()
     if a.step in ("all", "score"):

@@ -49,6 +49,8 @@ def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str
                 armed, home = t - t0, sim[-1][1]
             elif armed is not None and disarmed is None and not is_armed:
                 disarmed = t - t0
+        elif kind == "STATUSTEXT" and armed is not None and msg.text.startswith("Disarming"):
+            disarmed = t - t0 if disarmed is None else disarmed
         elif kind == "PARAM_VALUE" and armed is not None and onset is None:
             onset = t - t0 if msg.param_id in onset_params else None
     assert home is not None and onset is not None

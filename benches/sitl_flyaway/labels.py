@@ -5,8 +5,8 @@ the true altitude at arming (the last ``SIM_STATE`` before the first armed ``HEA
 compared with the commanded altitude (``COMMANDED_ALT_M`` above home, constant after take-off).
 ``flyaway_time_s`` = the first ``SIM_STATE`` after the vibration onset with true altitude
 > commanded + 3 m; ``altitude_loss_time_s`` (reported, not a flyaway) = the first one with true
-altitude < commanded - 3 m; both only while armed (the recorder force-disarms at the end, and
-the copter then falls) and before the first ground contact after the onset (true altitude
+altitude < commanded - 3 m; both only while armed (until the first ``Disarming motors``
+STATUSTEXT or disarmed HEARTBEAT: the recorder force-disarms at the end, and the copter then falls) and before the first ground contact after the onset (true altitude
 < 0.5 m above home; a copter bouncing back up after a crash has not flown away). ``onset`` = the first ``PARAM_VALUE`` echo of a recipe onset
 parameter after arming. Times are tlog receive times mapped onto the reader's ``t_s`` clock
 through the reader's own (``t_log_s``, ``t_s``) rows (as the reader maps HEARTBEAT arming).
@@ -44,7 +44,7 @@ class TrueAltitude:
     home_amsl_m: float
     armed_recv_s: float
     onset_recv_s: float | None
-    disarmed_recv_s: float  # first disarmed HEARTBEAT after arming (end of the file if none)
+    disarmed_recv_s: float  # first "Disarming" STATUSTEXT or disarmed HEARTBEAT after arming
 
 
 def true_altitude(path: str | os.PathLike[str], onset_params: set[str]) -> TrueAltitude:
@@ -72,6 +72,13 @@ def true_altitude(path: str | os.PathLike[str], onset_params: set[str]) -> TrueA
                 home = alt[-1] if alt else None
             elif armed_at is not None and disarmed is None and not msg.base_mode & 128:
                 disarmed = t - first
+        elif (
+            kind == "STATUSTEXT"
+            and armed_at is not None
+            and disarmed is None
+            and msg.text.startswith("Disarming")
+        ):
+            disarmed = t - first  # sent at once; the 1 Hz HEARTBEAT may say it a second later
         elif (
             kind == "PARAM_VALUE"
             and armed_at is not None

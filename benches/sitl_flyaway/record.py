@@ -36,7 +36,7 @@ SITL_DIR = Path(
 )
 COMMANDED_ALT_M = 15.0
 HOVER_S = 10.0
-WATCH_S = 30.0
+WATCH_S = 15.0
 LABEL_ABOVE_M = 3.0  # the label rule (labels.py); the recorder stops AFTER_LABEL_S after it
 AFTER_LABEL_S = 3.0
 MSG_SIM_STATE = 108
