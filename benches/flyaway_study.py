@@ -134,7 +134,9 @@ def study_sitl(manifest: Path, data: Path, nominal: list[Path]) -> dict[str, obj
         for f in doc["flights"]
         if f["labels"]["flyaway_time_s"] is not None
     ]
-    return compare("ArduCopter SITL", [0], [_sitl_flight(p, None, None) for p in nominal], fly)
+    seeds = sorted({int(f["seed"]) for f in doc["flights"]})
+    nom = [_sitl_flight(p, None, None) for p in nominal]
+    return compare(f"ArduCopter SITL ({len(nom)} nominal tlogs)", seeds, nom, fly)
 
 
 def study(platform: str, seeds: list[int]) -> dict[str, object]:

@@ -29,6 +29,8 @@ import labels as flabels  # noqa: E402
 import record  # noqa: E402
 import score  # noqa: E402
 
+import flyaway_study  # noqa: E402  (benches/, the script's folder)
+
 ROOT = HERE.parent
 DATA = ROOT / "data" / "sitl-flyaway"
 MANIFEST = ROOT / "docs" / "results" / "sitl_flyaway_manifest.json"
@@ -47,8 +49,8 @@ def do_record(force: bool, instances: list[int], only: list[str] | None = None) 
         (r, s)
         for r in record.RECIPES
         for s in SEEDS
-        if (only is None or r in only)
-        and force or not (DATA / f"{flight_name(r, s)}.tlog").exists()
+        if ((only is None or r in only) and force)
+        or not (DATA / f"{flight_name(r, s)}.tlog").exists()
     ]
 
     def one(job: tuple[int, tuple[str, int]]) -> record.FlightRecord:
@@ -150,7 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.step in ("all", "label"):
         do_label()
     if a.step in ("all", "score"):
-        score.run(MANIFEST, DATA, ROOT / "docs" / "results" / "sitl_flyaway.md")
+        nominal = sorted(score.SHARED_SITL.glob("*nominal*.tlog"))
+        study = flyaway_study.table(flyaway_study.study_sitl(MANIFEST, DATA, nominal))
+        score.run(MANIFEST, DATA, ROOT / "docs" / "results" / "sitl_flyaway.md", study)
     return 0
 
 

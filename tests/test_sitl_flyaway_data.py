@@ -53,6 +53,7 @@ def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str
             disarmed = t - t0 if disarmed is None else disarmed
         elif kind == "PARAM_VALUE" and armed is not None and onset is None:
             onset = t - t0 if msg.param_id in onset_params else None
+    m.close()
     assert home is not None and onset is not None
     fly = loss = None
     for t, alt in sim:

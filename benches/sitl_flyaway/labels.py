@@ -86,6 +86,7 @@ def true_altitude(path: str | os.PathLike[str], onset_params: set[str]) -> TrueA
             and msg.param_id in onset_params
         ):
             onset = t - first
+    m.close()
     if armed_at is None or home is None:
         raise ValueError(f"{path}: no SIM_STATE before arming, or never armed")
     end = disarmed if disarmed is not None else (recv[-1] if recv else armed_at)
