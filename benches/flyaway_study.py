@@ -134,9 +134,14 @@ def study_sitl(manifest: Path, data: Path, nominal: list[Path]) -> dict[str, obj
         for f in doc["flights"]
         if f["labels"]["flyaway_time_s"] is not None
     ]
+    controls = [
+        _sitl_flight(data / f["file"], f["labels"]["manoeuvre_start_s"], None)
+        for f in doc["flights"]
+        if f["labels"]["flyaway_time_s"] is None and f["altitude_loss_time_s"] is None
+    ]
     seeds = sorted({int(f["seed"]) for f in doc["flights"]})
     nom = [_sitl_flight(p, None, None) for p in nominal]
-    return compare(f"ArduCopter SITL ({len(nom)} nominal tlogs)", seeds, nom, fly)
+    return compare(f"ArduCopter SITL ({len(nom)} nominal tlogs)", seeds, nom, fly, controls)
 
 
 def study(platform: str, seeds: list[int]) -> dict[str, object]:
@@ -146,10 +151,15 @@ def study(platform: str, seeds: list[int]) -> dict[str, object]:
 
 
 def compare(
-    name: str, seeds: list[int], nominal: list[FlightIndicators], flyaway: list[FlightIndicators]
+    name: str,
+    seeds: list[int],
+    nominal: list[FlightIndicators],
+    flyaway: list[FlightIndicators],
+    controls: list[FlightIndicators] | None = None,
 ) -> dict[str, object]:
     """The table rows: thresholds from ``nominal`` (values at t >= WARMUP_S, or from each
-    flight's ``start_s`` when it is later), crossings on the labelled ``flyaway`` flights."""
+    flight's ``start_s`` when it is later), crossings on the labelled ``flyaway`` flights, and
+    how many ``controls`` (vibration without a flyaway) exceed the threshold after their onset."""
     labelled = [f for f in flyaway if f.label_s is not None]
     rows = []
 
@@ -186,6 +196,11 @@ def compare(
                 "lead_min_s": float(np.min(leads)) if leads else None,
             }
         )
+        if controls is not None:
+            rows[-1]["controls_over"] = sum(
+                bool(np.any(c.values[key][c.t >= c.start_s] > thr)) for c in controls
+            )
+            rows[-1]["n_controls"] = len(controls)
     gaps = [fl.label_s - fl.start_s for fl in labelled if fl.label_s is not None]
     return {
         "platform": name,
@@ -201,13 +216,16 @@ def _fmt(x: object, d: int = 2) -> str:
 
 
 def table(res: dict[str, object]) -> str:
+    rows = res["rows"]
+    ctrl = bool(rows) and "controls_over" in rows[0]  # type: ignore[index,operator]
     lines = [
         f"{res['platform']}: {res['n_flyaway_labelled']} labelled flyaways, seeds "
         f"{res['seeds'][0]}-{res['seeds'][-1]}, onset-to-label median "  # type: ignore[index]
         f"{_fmt(res['onset_to_label_median_s'])} s",
         "| signal | indicator | nominal median | nominal p99.9 | nominal flights over "
-        "| flyaway median, last 0.5 s | flyaways crossed before label | lead median / min, s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| flyaway median, last 0.5 s | flyaways crossed before label | lead median / min, s |"
+        + (" vibration controls over |" if ctrl else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if ctrl else ""),
     ]
     for r in res["rows"]:  # type: ignore[attr-defined]
         lines.append(
@@ -216,6 +234,7 @@ def table(res: dict[str, object]) -> str:
             f"| {_fmt(r['flyaway_median_last_0.5s'])} "
             f"| {r['crossed']}/{r['n_flyaway']} | {_fmt(r['lead_median_s'])} / "
             f"{_fmt(r['lead_min_s'])} |"
+            + (f" {r['controls_over']}/{r['n_controls']} |" if ctrl else "")
         )
     return "\n".join(lines)
 

@@ -91,6 +91,32 @@ def _f(x: float | None, d: int = 2) -> str:
     return "–" if x is None else f"{x:.{d}f}"
 
 
+#: How to read the tables (qualitative; every number is in the generated tables).
+FINDINGS = [
+    "How to read this:",
+    "",
+    "* **Real flight code does fly away under vibration.** Accelerometer vibration above the",
+    "  sensor range on both IMUs (`vibz-clip`, `vibxyz-clip`: SIM_ACC1/2_RND 200 m/s/s at",
+    "  170-190 Hz) makes ArduCopter climb away within a few seconds of the onset in 3 of 4",
+    "  flights; the fourth (`vibz-clip` seed 2) loses altitude instead, trips the EKF failsafe",
+    "  (LAND), tilts and hits the ground. The accelerometer z bias of ArduPilot's own",
+    "  vibration-failsafe test (`biasz`) climbs away in both seeds.",
+    "* **Negative results, stated:** `vibxyz-alias` (995-1003 Hz vibration, 60 m/s/s, INS",
+    "  filters opened to 80 Hz) does not fly away: the copter sinks 3-4 m below the commanded",
+    "  altitude. The `*-sub` recipes (10-20 m/s/s) hold altitude within 3 m: they are the",
+    "  vibration controls.",
+    "* **C-BeFore warns before the climb on the vibration flyaways, not on the bias ones.** The",
+    "  three vibration flyaways are warned before the label with both profiles; leads are short",
+    "  (the copter is 3 m up about a second after the onset in two of them). The bias flyaways",
+    "  leave u_p and u_q unremarkable (ESC telemetry is the controller's output; only the",
+    "  collective moves) and are missed by every method. The 3-signal profile raises no warning on the four controls;",
+    "  the 2-signal one warns on two of them.",
+    "* **The collective is no remedy here.** The mean rotor speed moves on every flyaway,",
+    "  including the bias ones, but as much on the controls (table below): vibration raises",
+    "  collective activity whether or not the copter climbs.",
+]
+
+
 def _kind(f: dict[str, Any]) -> str:
     """``flyaway``, ``altitude loss`` or ``control`` (the manifest's outcome)."""
     if f["labels"]["flyaway_time_s"] is not None:
@@ -171,6 +197,8 @@ def render(
         "## Summary per method",
         "",
         *summary_rows(doc, rows),
+        "",
+        *FINDINGS,
         "",
         "## Per flight (C-BeFore rows; baselines in the CSV)",
         "",
