@@ -29,12 +29,14 @@ def _doc() -> dict[str, Any]:
     return json.loads(MANIFEST.read_text())
 
 
-def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str, float | None]:
-    """The manifest's rule, from scratch: times as tlog receive seconds from the first frame."""
+def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str, Any]:
+    """The manifest's rule, from scratch: times as tlog receive seconds from the first frame;
+    ``echo``: the autopilot's last PARAM_VALUE echo of each parameter after arming."""
     m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     t0 = None
     sim: list[tuple[float, float]] = []
     home = armed = onset = disarmed = None
+    echo: dict[str, float] = {}
     while (msg := m.recv_match()) is not None:
         t = msg._timestamp
         t0 = t if t0 is None else t0
@@ -51,8 +53,10 @@ def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str
                 disarmed = t - t0
         elif kind == "STATUSTEXT" and armed is not None and msg.text.startswith("Disarming"):
             disarmed = t - t0 if disarmed is None else disarmed
-        elif kind == "PARAM_VALUE" and armed is not None and onset is None:
-            onset = t - t0 if msg.param_id in onset_params else None
+        elif kind == "PARAM_VALUE" and armed is not None:
+            echo[msg.param_id] = msg.param_value  # last echo: a Vector3 echoes all 3 axes
+            if onset is None and msg.param_id in onset_params:
+                onset = t - t0
     m.close()
     assert home is not None and onset is not None
     fly = loss = None
@@ -66,7 +70,7 @@ def _recompute(path: Path, onset_params: set[str], commanded: float) -> dict[str
             fly = t
         if loss is None and above < commanded - 3.0:
             loss = t
-    return {"onset": onset, "flyaway": fly, "loss": loss}
+    return {"onset": onset, "flyaway": fly, "loss": loss, "echo": echo}
 
 
 def test_manifest_covers_the_folder_and_sizes() -> None:
@@ -97,6 +101,9 @@ def test_labels_recomputed_from_the_tlog(entry: dict[str, Any]) -> None:
     def ts(r: float | None) -> float | None:
         return None if r is None else float(np.interp(r, log.t_log_s, log.t_s))
 
+    # the autopilot accepted every onset parameter with the manifest's value
+    for name, value in entry["parameters_at_onset"].items():
+        assert got["echo"][name] == pytest.approx(value, rel=1e-6), name
     lab = entry["labels"]
     for key, want in [
         ("manoeuvre_start_s", ts(got["onset"])),

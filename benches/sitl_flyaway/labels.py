@@ -31,7 +31,7 @@ GROUND_M = 0.5
 RULE = (
     "flyaway_time_s: first SIM_STATE after the vibration onset with (SIM_STATE.alt - SIM_STATE.alt "
     "at arming) > commanded altitude + 3 m, while armed and before any ground contact (< 0.5 m); "
-    "SIM_STATE receive time mapped onto the reader's t_s clock"
+    "SIM_STATE (10 Hz, so up to 0.1 s late) receive time mapped onto the reader's t_s clock"
 )
 
 
