@@ -45,6 +45,8 @@ INDICATORS = ("ac1", "ar2 L5", "ar2 L1", "logvar")
 WARMUP_S = 1.0
 PLATFORM_PRESETS = {"cinego": "cinego", "datacan75": "datacan75"}
 SITL_RATE_HZ = 200.0
+#: ``--model quad`` with copter.parm's FRAME_TYPE 0 is ArduPilot's Quad-Plus frame
+SITL_LAYOUT = "ardupilot-quadplus"
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_SITL = ROOT.parent / "shared" / "data" / "sitl"
 
@@ -118,9 +120,7 @@ def _sitl_flight(path: Path, start: float | None, label: float | None) -> Flight
     # nominal: from 5 s after the motors spin up (take-off) to 5 s before they stop
     t0 = float(log.t_s[flying[0]]) + 5.0 if start is None else start
     keep = log.t_s <= float(log.t_s[flying[-1]]) - (5.0 if start is None else 0.0)
-    return _indicators(
-        log.t_s[keep], log.rpm[keep], t0, label, "cinego", "ardupilot-quadx", SITL_RATE_HZ
-    )
+    return _indicators(log.t_s[keep], log.rpm[keep], t0, label, "cinego", SITL_LAYOUT, SITL_RATE_HZ)
 
 
 def study_sitl(manifest: Path, data: Path, nominal: list[Path]) -> dict[str, object]:

@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.step in ("all", "score"):
         nominal = sorted(score.SHARED_SITL.glob("*nominal*.tlog"))
         study = flyaway_study.table(flyaway_study.study_sitl(MANIFEST, DATA, nominal))
-        score.run(MANIFEST, DATA, ROOT / "docs" / "results" / "sitl_flyaway.md", study)
+        out = ROOT / "docs" / "results" / "sitl_flyaway.md"
+        score.run(MANIFEST, DATA, out, flyaway_study.SITL_LAYOUT, study)
     return 0
 
 

@@ -67,7 +67,7 @@ RECIPES: dict[str, Recipe] = {
                 "SIM_ACC1_RND": 200.0,
                 "SIM_ACC2_RND": 200.0,
             },
-            "z vibration above the accelerometer range: clipping",
+            "z vibration of 200 m/s/s (~20 g, beyond a 16 g accelerometer range) on both IMUs",
             True,
         ),
         Recipe(
@@ -80,7 +80,7 @@ RECIPES: dict[str, Recipe] = {
                 "SIM_ACC1_RND": 200.0,
                 "SIM_ACC2_RND": 200.0,
             },
-            "vibration on all three axes above the accelerometer range",
+            "vibration of 200 m/s/s on all three axes, both IMUs",
             True,
         ),
         Recipe(

@@ -32,7 +32,8 @@ def _cli() -> list[str]:
     return [sys.executable, "-m", "cbefore"]
 
 
-def run(manifest: Path, data: Path, out_md: Path, study: str = "") -> None:
+def run(manifest: Path, data: Path, out_md: Path, layout: str, study: str = "") -> None:
+    """Calibrates, evaluates and writes ``out_md``; ``layout``: the SITL frame's motor layout."""
     results = out_md.parent
     tmp = Path(tempfile.mkdtemp(prefix="sitl-flyaway-score-"))
     commands: list[str] = []
@@ -46,7 +47,7 @@ def run(manifest: Path, data: Path, out_md: Path, study: str = "") -> None:
             "--preset",
             "cinego",
             "--layout",
-            "ardupilot-quadx",
+            layout,
             "--rate",
             "200",
             "--signals",
@@ -79,7 +80,7 @@ def run(manifest: Path, data: Path, out_md: Path, study: str = "") -> None:
     doc = json.loads(manifest.read_text())
     with per_flight.open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    out_md.write_text(render(doc, rows, text, commands, study), encoding="utf-8")
+    out_md.write_text(render(doc, rows, text, commands, layout, study), encoding="utf-8")
     print(f"wrote {out_md}")
 
 
@@ -95,13 +96,13 @@ def _f(x: float | None, d: int = 2) -> str:
 FINDINGS = [
     "How to read this:",
     "",
-    "* **Real flight code does fly away under vibration.** Accelerometer vibration above the",
-    "  sensor range on both IMUs (`vibz-clip`, `vibxyz-clip`: SIM_ACC1/2_RND 200 m/s/s at",
+    "* **Real flight code does fly away under vibration.** Accelerometer vibration of ~20 g",
+    "  on both IMUs (`vibz-clip`, `vibxyz-clip`: SIM_ACC1/2_RND 200 m/s/s at",
     "  170-190 Hz) makes ArduCopter climb away within a few seconds of the onset in 3 of 4",
     "  flights; the fourth (`vibz-clip` seed 2) loses altitude instead, trips the EKF failsafe",
     "  (LAND), tilts and hits the ground. The accelerometer z bias of ArduPilot's own",
     "  vibration-failsafe test (`biasz`) climbs away in both seeds.",
-    "* **Negative results, stated:** `vibxyz-alias` (995-1003 Hz vibration, 60 m/s/s, INS",
+    "* **Negative results, stated:** `vibxyz-alias` (965-1020 Hz vibration, 60 m/s/s, INS",
     "  filters opened to 80 Hz) does not fly away: the copter sinks 3-4 m below the commanded",
     "  altitude. The `*-sub` recipes (10-20 m/s/s) hold altitude within 3 m: they are the",
     "  vibration controls.",
@@ -109,8 +110,8 @@ FINDINGS = [
     "  three vibration flyaways are warned before the label with both profiles; leads are short",
     "  (the copter is 3 m up about a second after the onset in two of them). The bias flyaways",
     "  leave u_p and u_q unremarkable (ESC telemetry is the controller's output; only the",
-    "  collective moves) and are missed by every method. The 3-signal profile raises no warning on the four controls;",
-    "  the 2-signal one warns on two of them.",
+    "  collective moves) and are missed by every method. The 3-signal profile raises no",
+    "  warning on the four controls; the 2-signal one does warn on some (summary table).",
     "* **The collective is no remedy here.** The mean rotor speed moves on every flyaway,",
     "  including the bias ones, but as much on the controls (table below): vibration raises",
     "  collective activity whether or not the copter climbs.",
@@ -158,6 +159,7 @@ def render(
     rows: list[dict[str, str]],
     text: str,
     commands: list[str],
+    layout: str,
     study: str = "",
 ) -> str:
     flights = {f["file"]: f for f in doc["flights"]}
