@@ -87,7 +87,7 @@ RECIPES: dict[str, Recipe] = {
             "biasz",
             {},
             {"SIM_ACC1_BIAS_Z": 2.0, "SIM_ACC2_BIAS_Z": 2.0},
-            "accelerometer z bias of 2 m/s/s, ArduPilot's vibration-failsafe autotest: no vibration in the rotors",
+            "accelerometer z bias of 2 m/s/s, ArduPilot's vibration-failsafe autotest; no vibration injected",
             True,
         ),
         Recipe(
