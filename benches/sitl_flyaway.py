@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -53,11 +54,16 @@ def do_record(force: bool, instances: list[int], only: list[str] | None = None) 
         or not (DATA / f"{flight_name(r, s)}.tlog").exists()
     ]
 
-    def one(job: tuple[int, tuple[str, int]]) -> record.FlightRecord:
+    lock = threading.Lock()
+
+    def one(job: tuple[int, tuple[str, int]]) -> None:
         k, (r, s) = job
-        return record.fly(
+        rec = record.fly(
             record.RECIPES[r], s, instances[k % len(instances)], DATA, flight_name(r, s)
         )
+        with lock:  # saved after every flight: an interrupted run keeps what it recorded
+            done[rec.name] = asdict(rec)
+            RECORDS.write_text(json.dumps(done, indent=1, sort_keys=True))
 
     # instance k serves jobs k, k+n, ...: never two flights on one instance at a time
     lanes = [
@@ -65,10 +71,7 @@ def do_record(force: bool, instances: list[int], only: list[str] | None = None) 
         for i in range(len(instances))
     ]
     with ThreadPoolExecutor(len(instances)) as pool:
-        for recs in pool.map(lambda lane: [one(j) for j in lane], lanes):
-            for rec in recs:
-                done[rec.name] = asdict(rec)
-                RECORDS.write_text(json.dumps(done, indent=1, sort_keys=True))
+        list(pool.map(lambda lane: [one(j) for j in lane], lanes))
 
 
 def do_label() -> None:
