@@ -3,6 +3,7 @@ LOC references come from the span before the label, errors are typed, the CLI ro
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -10,15 +11,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 
 import cbefore
 from cbefore.calibration import calibrate, ews_trace
-from cbefore.errors import ConfigError, LogReadError, TelemetryTooSlowError
+from cbefore.errors import (
+    ConfigError,
+    LogReadError,
+    ReferencesOverlapError,
+    TelemetryTooSlowError,
+)
 from cbefore.labels import labels_for, sidecar_path
 from cbefore.profiles import load_profile
 from cbefore.sim import simulate
 from cbefore.sim.writers import write_flight
 from cbefore.sources import read_log
+from cbefore.sources.csvlog import write_csv
+from shared_logs import REAL, read_shared
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 LAYOUT = "betaflight-quadx"
@@ -166,3 +175,69 @@ def test_calibrate_cli_writes_a_profile_replay_accepts(tmp_path, flights):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 3 and "Traceback" not in r.stderr and "bad.csv" in r.stderr
+
+
+# ----------------------------------------------------------------------------- refusal
+
+
+@pytest.fixture(scope="module")
+def real_and_filtered():
+    """A real nominal Betaflight flight (1017 Hz ESC rpm) and the same rotor speeds low-pass
+    filtered by scipy (4th-order Butterworth at 40 Hz, zero phase): telemetry that cannot
+    carry critical slowing down at a lag of one 500 Hz sample."""
+    log = read_shared(REAL / "betaflight-4.5.1-btfl_003.bbl")[0]
+    fs = 1.0 / float(np.median(np.diff(log.t_s)))
+    sos = scipy.signal.butter(4, 40.0, fs=fs, output="sos")
+    filtered = dataclasses.replace(log, rpm=scipy.signal.sosfiltfilt(sos, log.rpm, axis=0))
+    return log, filtered
+
+
+def test_low_pass_filtered_rpm_is_refused_with_the_measured_reason(real_and_filtered):
+    raw, filtered = real_and_filtered
+    kw = dict(preset="cinego", layout=LAYOUT, max_atoms=0)
+    ok = calibrate([raw], **kw)  # the real flight itself passes with AC1
+    assert all(s.nominal_in_loc <= cbefore.MAX_NOMINAL_IN_LOC for s in ok.summaries)
+    with pytest.raises(ReferencesOverlapError) as e:
+        calibrate([filtered], **kw)
+    err = e.value
+    assert isinstance(err, ConfigError) and err.limit == cbefore.MAX_NOMINAL_IN_LOC
+    assert err.signal == "u_p/ma25/ac50" and err.nominal_in_loc > 0.9
+    assert "indicator='ar2'" in str(err) and "u_p/ma25/ac50" in str(err)
+    # The measured fraction is the nominal E_k at or above the assumed LOC reference's lower
+    # quartile (0.925 of U[0.9, 1]), counted here with numpy on the same E_k values.
+    same = calibrate([filtered], **kw, refuse_overlap=False)
+    atoms = np.asarray(same.profile.references[0][1].atoms)
+    assert err.nominal_in_loc == pytest.approx(np.mean(atoms >= 0.925), abs=1e-12)
+    assert same.summaries[0].nominal_median > 0.95  # the issue's "median 0.97" case
+    assert "refused above 50%" in same.report()
+    # The way out the error names: an AR(2) modulus at a 10 ms lag sees through the filter.
+    ar2 = calibrate([filtered], **kw, indicator="ar2")
+    assert all(s.nominal_in_loc <= cbefore.MAX_NOMINAL_IN_LOC for s in ar2.summaries)
+    assert [i["kind"] for i in ar2.profile.indicators] == ["ar2_modulus"] * 3
+    assert "assumed U[0.9391, 1.0]" in ar2.report()
+
+
+def test_calibrate_cli_refuses_with_exit_5_and_its_own_options(tmp_path, real_and_filtered):
+    _, filtered = real_and_filtered
+    path = tmp_path / "filtered.csv"
+    write_csv(path, filtered.t_s, filtered.rpm)
+    out = tmp_path / "p.json"
+    base = [sys.executable, "-m", "cbefore", "calibrate", str(path), "--preset", "cinego"]
+    base += ["--layout", LAYOUT, "-o", str(out)]
+    r = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 5, r.stderr
+    assert (
+        "overlap" in r.stderr and "--indicator ar2" in r.stderr and "--detrend-window" in r.stderr
+    )
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and not out.exists()
+    r = subprocess.run(
+        [*base, "--indicator", "ar2", "--ar2-window-s", "1.0", "--ar2-lag-s", "0.01"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    p = load_profile(out)
+    assert p.signals == ["u_p/ma25/ar500l5", "u_q/ma25/ar500l5", "u_r/ma25/ar500l5"]
+    assert "in LOC" in r.stdout
+    r = subprocess.run([*base, "--allow-overlap"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert load_profile(out).signals[0] == "u_p/ma25/ac50"

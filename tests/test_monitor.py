@@ -10,6 +10,8 @@ end against the plain chain on inputs that make it fire forecasts and LOC-now.
 from __future__ import annotations
 
 import copy
+import json
+import math
 import pickle
 
 import numpy as np
@@ -610,3 +612,79 @@ def test_stream_drops_unusable_rows_and_reports_status():
     b = explicit.push_many(np.arange(500) / 333.0, rpm)
     assert a.events == b.events and [k for _, k in a.events] == ["too_slow"]
     np.testing.assert_array_equal(a.state, b.state)
+
+
+# ----------------------------------------------------------------------------- indicators
+
+
+def _oscillating_rpm(n: int, seed: int) -> np.ndarray:
+    """Rotor speeds with a 7 Hz mode whose damping goes to zero (a Hopf-type LOC), a slow
+    symmetric (collective) wobble, and noise, (n, 4) at 500 Hz."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 500.0
+    amp = 20.0 + 300.0 * np.clip((t - 1.0) / (t[-1] - 1.0), 0, 1) ** 2
+    mode = amp * np.sin(2 * np.pi * 7.0 * t)
+    rpm = 18_000 + 150 * np.sin(2 * np.pi * 0.8 * t)[:, None] + rng.normal(0, 25, (n, 4))
+    rpm += np.outer(mode, [-1.0, -1.0, 1.0, 1.0])  # u_p in Betaflight Quad-X order
+    return rpm
+
+
+def test_ar2_and_collective_signals_equal_the_standalone_chain():
+    """Each signal's E_k in the monitor is the building blocks' chain (rotor-speed differences
+    or numpy's mean rotor speed -> detrend -> rolling AC1 / AR(2) modulus), and an AR(2) window
+    of it agrees with statsmodels' AutoReg."""
+    from statsmodels.tsa.ar_model import AutoReg
+
+    p = small_profile(indicator="ar2", signals=["u_p", "u_t"], ar2_window_s=0.5, ac1_window=None)
+    mixed = json.loads(p.to_json())
+    mixed["config"]["signals"].append(
+        {"signal": "u_t", "detrend_window": 10, "indicator": {"kind": "ac1", "window": 20}}
+    )
+    mixed["references"].append({**mixed["references"][1], "signal": "u_t/ma10/ac20"})
+    p = cbefore.Profile.from_json(json.dumps(mixed))
+    assert p.signals == ["u_p/ma10/ar250l5", "u_t/ma10/ar250l5", "u_t/ma10/ac20"]
+    rpm = _oscillating_rpm(3000, seed=4)
+    res = cbefore.Monitor(p).run(rpm)
+    x = np.column_stack(
+        [cbefore.rotor_speed_differences(rpm, "betaflight-quadx")[:, 0], rpm.mean(axis=1)]
+    )
+    det = np.column_stack([cbefore.rolling_detrend(x[:, k], 10) for k in range(2)])
+    level = np.abs(rpm).mean(axis=1)
+    for k in range(2):
+        ar2 = cbefore.rolling_ar2(det[:, k], level, window=250, lag=5)
+        np.testing.assert_allclose(res.detrended[:, k], det[:, k], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.ews[:, k], ar2.indicator, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.ews[:, 2], cbefore.rolling_ac1(det[:, 1], 20), atol=1e-12)
+    i = 2900
+    a1, a2 = AutoReg(det[i - 249 : i + 1, 0], lags=[5, 10], trend="c").fit().params[1:]
+    assert a1 * a1 + 4 * a2 < 0  # the 7 Hz mode: a complex pair
+    assert res.ews[i, 0] == pytest.approx(min(1.0, math.sqrt(-a2)), abs=1e-9)
+    # the growing mode moves u_p's indicator from 0 (real roots: noise) towards the unit
+    # circle; the symmetric-only collective carries no such mode
+    assert np.median(res.ews[300:1500, 0]) == 0 and res.ews[i, 0] > 0.8 > res.ews[i, 1]
+    # step == run, bit for bit, and the warm-up covers the AR(2) window
+    m = cbefore.Monitor(p)
+    for row, e in zip(rpm[:700], res.ews[:700], strict=True):
+        s = m.step(row.tolist())
+        assert np.array_equal(np.asarray(s.ews).view(np.uint64), e.view(np.uint64))
+    assert p.warmup_samples >= 10 + 250 - 2
+
+
+def test_forecast_horizons_set_the_time_to_loc():
+    """A calibrated horizon replaces (D_d - D_w) / rate: with only the smallest window
+    detecting, dt_LOC counts down from its horizon."""
+    kw = dict(threshold=0.8, detector_windows=[40, 80, 120])
+    paper = small_profile(**kw)
+    mine = small_profile(**kw, forecast_horizons_s=[0.05, 0.02, 0.0])
+    rpm = loc_like_rpm(1500, seed=7, ramp_start=0.1)
+    a, b = cbefore.Monitor(paper).run(rpm), cbefore.Monitor(mine).run(rpm)
+    assert np.array_equal(a.window_probability, b.window_probability, equal_nan=True)
+    first = np.flatnonzero(a.new_detection[:, 0])[0]
+    assert not a.new_detection[first, 1:].any()
+    hp, hm = paper.forecast_horizons_s, mine.forecast_horizons_s
+    assert hp[0] == (120 - 40) / 500.0 and hm[0] == 0.05
+    # every sample with a forecast: dt is within the horizons of its configuration
+    for res, h in ((a, hp), (b, hm)):
+        dt = res.dt_loc_s[np.isfinite(res.dt_loc_s)]
+        assert dt.size > 0 and dt.max() <= max(h) + 1e-12
+    assert np.nanmax(b.dt_loc_s) < np.nanmax(a.dt_loc_s)

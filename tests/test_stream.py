@@ -153,7 +153,11 @@ def test_replay_calibrate_evaluate_and_sweep_agree_sample_for_sample(
     np.testing.assert_array_equal(tr.t_s, ref.t)
     np.testing.assert_array_equal(tr.ews, ref.ews)
     np.testing.assert_array_equal(tr.state, ref.state)
-    own = calibrate([log], preset="cinego", layout=LAYOUT, signals=list(SIGNALS), max_atoms=0)
+    # (a LOC flight as "nominal": its references overlap, which is not what is tested here)
+    own = calibrate(
+        [log], preset="cinego", layout=LAYOUT, signals=list(SIGNALS), max_atoms=0,
+        refuse_overlap=False,
+    )  # fmt: skip
     for k, (_, nom) in enumerate(own.profile.references):
         e = ref.ews[ref.monitored, k]
         np.testing.assert_array_equal(np.asarray(nom.atoms), np.sort(e[np.isfinite(e)]))

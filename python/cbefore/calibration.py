@@ -6,7 +6,11 @@
 * LOC reference ``L_Ek``: data-driven from the ``E_k`` values at the labelled LOC moments of LOC
   flights: the values over the span of the LOC-sensitive (largest) detector window ending at
   the LOC label, i.e. what that detector sees when LOC happens; or, without LOC flights, the
-  paper's assumed uniform [0.9, 1.0] (``ASSUMED_LOC_RANGE``).
+  indicator's assumed LOC reference (the paper's uniform [0.9, 1.0], ``ASSUMED_LOC_RANGE``, for
+  AC1; for the AR(2) modulus the damping margin of docs/algorithm.md section 13).
+* Refusal: a profile whose nominal reference lies too much inside its LOC reference cannot
+  tell nominal flight from LOC; the core's rule (``Profile.check_separation``) refuses it with
+  ReferencesOverlapError naming the signal and the measured overlap.
 
 ``E_k`` is computed by the one streaming path (:func:`cbefore.stream.run_stream`: the core's
 input cleaning, resampler, too-slow rule and monitor), so a profile calibrated here matches what
@@ -26,28 +30,63 @@ import numpy.typing as npt
 from cbefore._core import (
     ASSUMED_LOC_RANGE,
     DEFAULT_MAX_ATOMS,
+    MAX_NOMINAL_IN_LOC,
     STATE_CODES,
     Profile,
     Reference,
 )
-from cbefore.errors import ConfigError, LogReadError, TelemetryTooSlowError
+from cbefore.errors import (
+    ConfigError,
+    LogReadError,
+    ReferencesOverlapError,
+    TelemetryTooSlowError,
+)
 from cbefore.labels import labels_for
 from cbefore.profiles import builtin_profile
 from cbefore.sources.base import RotorSpeedLog
 from cbefore.stream import run_stream
 
 __all__ = [
+    "OVERLAP_HINT",
     "Calibration",
     "EwsTrace",
     "SignalSummary",
     "calibrate",
     "ews_trace",
+    "overlap_hint",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 _INACTIVE = STATE_CODES["inactive"]
-#: How reports and provenance name the assumed LOC reference.
+#: How reports and provenance name the paper's assumed LOC reference (of AC1).
 ASSUMED_LOC_TEXT = f"U[{ASSUMED_LOC_RANGE[0]}, {ASSUMED_LOC_RANGE[1]}]"
+
+
+def overlap_hint(*, indicator: str, rate: str, windows: str, signals: str, loc: str) -> str:
+    """The way out of a refused profile, naming the caller's own options."""
+    return (
+        "this telemetry does not show the indicator's critical slowing down apart from "
+        "nominal flight (e.g. low-pass-filtered rotor speeds make lag-1 AC1 near 1 always); "
+        f"try {indicator}, a lower {rate} (a lag longer in time), other {windows}, "
+        f"other {signals}, or {loc} for a data-driven LOC reference"
+    )
+
+
+#: :func:`overlap_hint` in :func:`calibrate`'s keywords.
+OVERLAP_HINT = overlap_hint(
+    indicator="indicator='ar2' (ar2_window_s, ar2_lag_s)",
+    rate="rate_hz",
+    windows="detrend_window / ac1_window",
+    signals="signals",
+    loc="LOC flights",
+)
+
+
+def _reference_text(ref: Reference) -> str:
+    """``U[lo, hi]`` of a uniform reference (the assumed ones), else its kind."""
+    if ref.kind == "uniform":
+        return f"U[{round(ref.quantile(0.0), 4)}, {round(ref.quantile(1.0), 4)}]"
+    return ref.kind
 
 
 @dataclass(frozen=True)
@@ -91,6 +130,10 @@ class SignalSummary:
     nominal_p95: float
     loc_n: int  # 0: assumed LOC distribution
     loc_median: float | None
+    loc_text: str = ""  # how the LOC reference was made
+    #: The core's overlap measure: fraction of the nominal reference at or above the LOC
+    #: reference's lower quartile (``Profile.separation``).
+    nominal_in_loc: float = 0.0
 
 
 @dataclass
@@ -111,19 +154,24 @@ class Calibration:
             f"windows {p.detector_windows}, threshold {p.threshold}",
             f"nominal flights: {len(self.nominal_flights)}; LOC flights: {len(self.loc_flights)}"
             + (f"; skipped: {len(self.skipped)}" if self.skipped else ""),
-            f"{'signal':<16} {'nominal n':>9} {'median':>7} {'IQR':>13} {'p95':>6}   LOC reference",
+            f"{'signal':<20} {'nominal n':>9} {'median':>7} {'IQR':>13} {'p95':>6} "
+            f"{'in LOC':>6}   LOC reference",
         ]
         for s in self.summaries:
-            loc = (
-                f"data-driven, n={s.loc_n}, median {s.loc_median:.2f}"
-                if s.loc_n and s.loc_median is not None
-                else f"assumed {ASSUMED_LOC_TEXT}"
-            )
             lines.append(
-                f"{s.label:<16} {s.nominal_n:>9} {s.nominal_median:>7.2f} "
-                f"[{s.nominal_q25:>5.2f}, {s.nominal_q75:>5.2f}] {s.nominal_p95:>6.2f}   {loc}"
+                f"{s.label:<20} {s.nominal_n:>9} {s.nominal_median:>7.2f} "
+                f"[{s.nominal_q25:>5.2f}, {s.nominal_q75:>5.2f}] {s.nominal_p95:>6.2f} "
+                f"{100 * s.nominal_in_loc:>5.1f}%   {s.loc_text}"
             )
-        far = [s.label for s in self.summaries if abs(s.nominal_median - 0.5) > 0.25]
+        lines.append(
+            f"in LOC: nominal mass at or above the LOC reference's lower quartile "
+            f"(refused above {100 * MAX_NOMINAL_IN_LOC:g}%)"
+        )
+        far = [
+            s.label
+            for s in self.summaries
+            if "/ac" in s.label and abs(s.nominal_median - 0.5) > 0.25
+        ]
         lines.append(
             "note: the paper advises EWS whose nominal distribution is centred near 0.5 "
             "(promotes tipping-point sensitivity)"
@@ -159,6 +207,13 @@ def calibrate(
     ac1_window: int | None = None,
     detector_windows: Sequence[int] | None = None,
     threshold: float | None = None,
+    indicator: str | None = None,
+    ar2_window_s: float | None = None,
+    ar2_lag_s: float | None = None,
+    ar2_trend: str | None = None,
+    ar2_min_rms_fraction: float | None = None,
+    forecast_horizons_s: Sequence[float] | None = None,
+    refuse_overlap: bool = True,
     idle_speed: float | None = None,
     settle_time_s: float | None = None,
     max_atoms: int = DEFAULT_MAX_ATOMS,
@@ -172,7 +227,12 @@ def calibrate(
 
     ``loc_window_s`` (default: the largest detector window's duration) is how far before the
     LOC label the data-driven LOC reference reaches. ``detrend_window``, ``ac1_window``,
-    ``detector_windows`` and ``threshold`` override the preset (samples at the profile's rate).
+    ``detector_windows`` and ``threshold`` override the preset (samples at the profile's rate);
+    ``indicator`` (``ac1``, the presets', or ``ar2``) with the ``ar2_*`` parameters (seconds)
+    chooses every signal's indicator; ``forecast_horizons_s`` (one per detector window, the
+    last 0) replaces the paper's forecast horizons. With ``refuse_overlap`` (the default) a
+    profile whose nominal and LOC references overlap beyond the core's rule raises
+    ReferencesOverlapError (signal, measured fraction, limit, and the way out).
     The profile's provenance names every flight used, so an evaluation can check that none of
     its flights was seen in calibration. ``loc_times_s`` gives the LOC label of each ``loc``
     flight when the caller has them (e.g. from a data-set manifest); otherwise each flight's
@@ -185,6 +245,14 @@ def calibrate(
         "ac1_window": ac1_window,
         "detector_windows": list(detector_windows) if detector_windows is not None else None,
         "threshold": threshold,
+        "indicator": indicator,
+        "ar2_window_s": ar2_window_s,
+        "ar2_lag_s": ar2_lag_s,
+        "ar2_trend": ar2_trend,
+        "ar2_min_rms_fraction": ar2_min_rms_fraction,
+        "forecast_horizons_s": (
+            list(forecast_horizons_s) if forecast_horizons_s is not None else None
+        ),
     }
     if not nominal:
         raise ConfigError("calibration needs at least one nominal flight")
@@ -248,13 +316,14 @@ def calibrate(
                 "need longer active flight (check the layout and activity gate)"
             )
     loc_cat = [np.concatenate(v) for v in loc_vals] if used_loc else None
+    assumed_text = ", ".join(sorted({_reference_text(loc_ref) for loc_ref, _ in shaped.references}))
     provenance = (
         f"calibrated on {len(used_nom)} nominal flight(s) "
         f"({sum(v.size for v in nom_cat)} E_k values)"
         + (
             f" and {len(used_loc)} LOC flight(s) (last {span:g} s before the label)"
             if used_loc
-            else f"; LOC reference assumed {ASSUMED_LOC_TEXT}"
+            else f"; LOC reference assumed {assumed_text}"
         )
         + "; nominal flights: "
         + ", ".join(used_nom)
@@ -274,6 +343,12 @@ def calibrate(
         name=name or f"{preset} calibrated ({'data-driven' if loc_cat else 'assumed'} LOC)",
         provenance=provenance,
     )
+    separation = profile.separation()
+    if refuse_overlap:
+        try:
+            profile.check_separation()
+        except ReferencesOverlapError as e:
+            raise e.with_hint(OVERLAP_HINT) from None
     summaries = []
     for k in range(len(labels_k)):
         v = nom_cat[k]
@@ -289,6 +364,12 @@ def calibrate(
                 nominal_p95=float(p95),
                 loc_n=int(lv.size) if lv is not None else 0,
                 loc_median=float(np.median(lv)) if lv is not None else None,
+                loc_text=(
+                    f"data-driven, n={lv.size}, median {np.median(lv):.2f}"
+                    if lv is not None
+                    else f"assumed {_reference_text(profile.references[k][0])}"
+                ),
+                nominal_in_loc=separation[k][2],
             )
         )
     return Calibration(

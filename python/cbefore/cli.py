@@ -2,7 +2,8 @@
 
 Exit codes: 0 success, 1 a run that completed with a finding the command reports as failure,
 2 usage errors (argparse), 3 unreadable or invalid input (logs, profiles), 4 telemetry too slow
-for the profile, 130 interrupted.
+for the profile, 5 a calibration refused because its nominal and LOC references overlap,
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -13,13 +14,19 @@ import sys
 from collections.abc import Sequence
 
 from cbefore import __version__
-from cbefore.errors import CbeforeError, LogReadError, TelemetryTooSlowError
+from cbefore.errors import (
+    CbeforeError,
+    LogReadError,
+    ReferencesOverlapError,
+    TelemetryTooSlowError,
+)
 
 EXIT_OK = 0
 EXIT_FINDING = 1
 EXIT_USAGE = 2
 EXIT_BAD_INPUT = 3
 EXIT_TOO_SLOW = 4
+EXIT_REFUSED = 5
 EXIT_INTERRUPTED = 130
 
 #: Command modules under ``cbefore.commands``, in ``--help`` order.
@@ -65,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TelemetryTooSlowError as e:
         print(f"cbefore: error: {e}", file=sys.stderr)
         return EXIT_TOO_SLOW
+    except ReferencesOverlapError as e:
+        print(f"cbefore: error: {e}", file=sys.stderr)
+        return EXIT_REFUSED
     except (LogReadError, CbeforeError, OSError) as e:
         print(f"cbefore: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

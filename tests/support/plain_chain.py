@@ -183,6 +183,15 @@ def ref_from_json(obj: dict) -> Ref:
 # ----------------------------------------------------------------------------- config
 
 
+def _ac1_window(signal: dict) -> int:
+    """The AC1 window of a profile signal (version 2: ``indicator``; version 1: ``ac1_window``).
+    The plain chain implements the paper's AC1 only."""
+    ind = signal.get("indicator", {"kind": "ac1", "window": signal.get("ac1_window")})
+    if ind["kind"] != "ac1":
+        raise NotImplementedError(f"plain chain: indicator {ind['kind']!r}")
+    return int(ind["window"])
+
+
 @dataclass
 class PlainConfig:
     layout: np.ndarray  # (n_motors, 3)
@@ -206,8 +215,7 @@ class PlainConfig:
         return PlainConfig(
             layout=layout_matrix(motors),
             signals=[
-                (AXES.index(s["signal"]), s["detrend_window"], s["ac1_window"])
-                for s in c["signals"]
+                (AXES.index(s["signal"]), s["detrend_window"], _ac1_window(s)) for s in c["signals"]
             ],
             windows=list(c["detector_windows"]),
             threshold=c["threshold"],

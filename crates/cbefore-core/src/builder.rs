@@ -41,9 +41,11 @@ pub const DEFAULT_AR2_WINDOW_S: f64 = 1.25;
 pub const DEFAULT_AR2_LAG_S: f64 = 0.01;
 
 /// Most of the nominal reference's mass allowed at or above the LOC reference's lower
-/// quartile; a profile beyond it cannot tell nominal flight from LOC
-/// ([`Profile::check_separation`]; docs/algorithm.md section 12).
-pub const MAX_NOMINAL_IN_LOC: f64 = 0.25;
+/// quartile ([`LOC_OVERLAP_QUANTILE`]). Beyond it the typical (median) nominal value looks like
+/// LOC and the profile cannot tell nominal flight from LOC ([`Profile::check_separation`]).
+/// Measured (docs/algorithm.md section 13): real unfiltered Betaflight flights 0-41 % with AC1,
+/// the same rotor speeds low-pass filtered at 40 Hz 94-100 %.
+pub const MAX_NOMINAL_IN_LOC: f64 = 0.5;
 /// The LOC reference quantile [`MAX_NOMINAL_IN_LOC`] is measured from.
 pub const LOC_OVERLAP_QUANTILE: f64 = 0.25;
 

@@ -3,7 +3,7 @@
 //! pair ([`crate::ar2`]). Both map a detrended rotor-speed difference to a number in [-1, 1]
 //! (AC1) or [0, 1] (AR(2) modulus) per sample, O(1) and allocation-free, so the Bayesian
 //! detectors and the cascade run on either unchanged; only the assumed LOC reference differs
-//! ([`Indicator::assumed_loc_range`], derivation in docs/algorithm.md section 12).
+//! ([`Indicator::assumed_loc_range`], derivation in docs/algorithm.md section 13).
 
 use serde::{Deserialize, Serialize};
 
@@ -16,7 +16,7 @@ use crate::error::{invalid, Error, Result};
 pub const INDICATOR_KINDS: [&str; 2] = ["ac1", "ar2_modulus"];
 
 /// Damping ratio below which an oscillatory mode counts as at LOC for the assumed AR(2)
-/// LOC reference (docs/algorithm.md section 12).
+/// LOC reference (docs/algorithm.md section 13).
 pub const AR2_LOC_DAMPING_RATIO: f64 = 0.1;
 /// Highest frequency of the controller-induced oscillation the assumed AR(2) LOC reference
 /// covers, Hz (5-10 Hz on small quadrotors; a faster mode is tighter to the unit circle).

@@ -14,9 +14,15 @@ from typing import Any
 from tqdm import tqdm
 
 import cbefore
-from cbefore._core import DEFAULT_MAX_ATOMS
-from cbefore.calibration import ASSUMED_LOC_TEXT, calibrate
-from cbefore.errors import ConfigError, TelemetryTooSlowError
+from cbefore._core import (
+    DEFAULT_AR2_LAG_S,
+    DEFAULT_AR2_WINDOW_S,
+    DEFAULT_MAX_ATOMS,
+    MAX_NOMINAL_IN_LOC,
+    SIGNAL_NAMES,
+)
+from cbefore.calibration import ASSUMED_LOC_TEXT, calibrate, overlap_hint
+from cbefore.errors import ConfigError, ReferencesOverlapError, TelemetryTooSlowError
 from cbefore.profiles import save_profile
 from cbefore.sources import RotorSpeedLog, read_log
 
@@ -33,8 +39,12 @@ def register(subparsers: Any) -> None:
             "the nominal flights (while the activity gate says flying), and the LOC reference "
             "from the E_k values in the last detector-window span before the LOC label of each "
             "LOC flight (sidecar .labels.json or attitude > 90 deg), or the paper's assumed "
-            f"{ASSUMED_LOC_TEXT} without LOC flights. Telemetry slower than the profile's rate "
-            "needs is refused, never upsampled: --rate HZ rescales the preset's windows."
+            f"{ASSUMED_LOC_TEXT} (AC1) without LOC flights. Telemetry slower than the "
+            "profile's rate needs is refused, never upsampled: --rate HZ rescales the preset's "
+            "windows. A profile whose nominal reference has more than "
+            f"{100 * MAX_NOMINAL_IN_LOC:g}% of its mass at or above the LOC reference's lower "
+            "quartile is refused (exit code 5): that telemetry cannot tell nominal flight "
+            "from LOC with this indicator."
         ),
     )
     p.add_argument("nominal", nargs="+", metavar="NOMINAL_LOG", help="nominal flight logs")
@@ -47,7 +57,69 @@ def register(subparsers: Any) -> None:
     p.add_argument("--rate", type=float, help="telemetry rate, Hz (rescales the preset's windows)")
     p.add_argument(
         "--signals",
-        help="comma-separated rotor-speed differences to stack (default: u_p,u_q,u_r)",
+        help=(
+            "comma-separated signals to stack, of "
+            f"{','.join(SIGNAL_NAMES)} (u_t: the collective, mean rotor speed; "
+            "default: u_p,u_q,u_r)"
+        ),
+    )
+    p.add_argument(
+        "--indicator",
+        choices=("ac1", "ar2"),
+        help=(
+            "early-warning indicator of every signal: ac1 (lag-1 autocorrelation, the paper's "
+            "and the presets') or ar2 (modulus of the complex roots of an AR(2) fit at lags "
+            "L, 2L); default: the preset's (ac1)"
+        ),
+    )
+    p.add_argument(
+        "--detrend-window",
+        type=int,
+        metavar="SAMPLES",
+        help="moving-average detrend window, samples at the profile's rate (default: preset's)",
+    )
+    p.add_argument(
+        "--ac1-window",
+        type=int,
+        metavar="SAMPLES",
+        help="AC1 window, samples at the profile's rate (ac1 only; default: preset's)",
+    )
+    p.add_argument(
+        "--ar2-window-s",
+        type=float,
+        metavar="S",
+        help=f"AR(2) trailing window, seconds (ar2 only; default {DEFAULT_AR2_WINDOW_S:g})",
+    )
+    p.add_argument(
+        "--ar2-lag-s",
+        type=float,
+        metavar="S",
+        help=(
+            "AR(2) lag L between the regressors, seconds, rounded to whole samples, >= 1 "
+            f"(ar2 only; default {DEFAULT_AR2_LAG_S:g})"
+        ),
+    )
+    p.add_argument(
+        "--ar2-trend",
+        choices=("constant", "none"),
+        help="AR(2) intercept: constant (default) or none (ar2 only)",
+    )
+    p.add_argument(
+        "--ar2-min-rms-fraction",
+        type=float,
+        metavar="F",
+        help=(
+            "AR(2) amplitude floor: indicator 0 when the window's rms is below F times the "
+            "mean rotor speed (unit-free, 0 disables; ar2 only; default 0)"
+        ),
+    )
+    p.add_argument(
+        "--forecast-horizons-s",
+        metavar="S,S,...",
+        help=(
+            "forecast horizon of each detector window, seconds, comma-separated, the last 0 "
+            "(default: the paper's (D_d - D_w) / rate)"
+        ),
     )
     p.add_argument("--idle-rpm", type=float, help="activity gate: idle speed (input units)")
     p.add_argument("--settle-s", type=float, help="activity gate: settle time, s (default 1)")
@@ -59,6 +131,14 @@ def register(subparsers: Any) -> None:
         type=int,
         default=DEFAULT_MAX_ATOMS,
         help=f"reference atoms (0: keep all; default {DEFAULT_MAX_ATOMS})",
+    )
+    p.add_argument(
+        "--allow-overlap",
+        action="store_true",
+        help=(
+            "write the profile even when nominal and LOC references overlap beyond the rule "
+            "(e.g. to reproduce the paper's u_p,u_q,u_r stack); the report shows the overlap"
+        ),
     )
     p.add_argument("--method", choices=("linear", "zoh"), default="linear", help="resampling")
     p.add_argument("--name", help="profile name")
@@ -72,11 +152,31 @@ def _read_all(paths: list[str], what: str) -> list[RotorSpeedLog]:
     return logs
 
 
+#: The way out of a refused profile, in this command's options.
+OVERLAP_HINT = overlap_hint(
+    indicator="--indicator ar2 (--ar2-window-s, --ar2-lag-s)",
+    rate="--rate",
+    windows="--detrend-window / --ac1-window",
+    signals="--signals",
+    loc="--loc flights",
+)
+
+
+def _floats(text: str | None, option: str) -> list[float] | None:
+    if text is None:
+        return None
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"{option} {text!r}: expected comma-separated numbers") from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Runs the command; returns the exit code."""
     signals = [s.strip() for s in args.signals.split(",")] if args.signals else None
     if signals is not None and not all(signals):
         raise ConfigError(f"--signals {args.signals!r}: empty name")
+    horizons = _floats(args.forecast_horizons_s, "--forecast-horizons-s")
     nominal = _read_all(args.nominal, "nominal logs")
     loc = _read_all(args.loc, "LOC logs")
     bar = tqdm(total=len(nominal) + len(loc), desc="calibrating", disable=not sys.stderr.isatty())
@@ -92,6 +192,15 @@ def run(args: argparse.Namespace) -> int:
             layout=args.layout,
             rate_hz=args.rate,
             signals=signals,
+            detrend_window=args.detrend_window,
+            ac1_window=args.ac1_window,
+            indicator=args.indicator,
+            ar2_window_s=args.ar2_window_s,
+            ar2_lag_s=args.ar2_lag_s,
+            ar2_trend=args.ar2_trend,
+            ar2_min_rms_fraction=args.ar2_min_rms_fraction,
+            forecast_horizons_s=horizons,
+            refuse_overlap=not args.allow_overlap,
             idle_speed=args.idle_rpm,
             settle_time_s=args.settle_s,
             max_atoms=args.max_atoms,
@@ -100,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
             name=args.name,
             progress=progress,
         )
+    except ReferencesOverlapError as e:
+        raise e.with_hint(OVERLAP_HINT) from None
     except TelemetryTooSlowError as e:
         raise e.with_hint(
             f"`--rate {e.suggested_rate_hz}` calibrates the preset's windows at this rate "

@@ -113,7 +113,9 @@ def run(args: argparse.Namespace) -> int:
     seeds = range(CALIBRATION_SEED, CALIBRATION_SEED + n)
     nominal = [simulate("nominal", args.platform, s).to_log() for s in seeds]
     loc_flights = [simulate("yaw-loc", args.platform, s).to_log() for s in seeds]
-    probe = calibrate(nominal, loc_flights, preset=preset, layout=layout)
+    # A probe of every signal: the ones without critical slowing down are dropped below, so
+    # their overlapping references are expected here, not refused.
+    probe = calibrate(nominal, loc_flights, preset=preset, layout=layout, refuse_overlap=False)
     signals, notes = _select_signals(probe)
     if not signals:
         print("no signal shows critical slowing down before LOC; cannot build a monitor")

@@ -1,4 +1,5 @@
-"""``cbefore sweep``: sweep detrend window, AC1 window, detector windows, lambda and signals.
+"""``cbefore sweep``: sweep indicator, detrend window, AC1 window, detector windows, lambda
+and signals.
 
     cbefore sweep DATASET --preset cinego --layout betaflight-quadx \\
         --detrend 10,25 --ac1 25,50 --windows 150:500:750 --windows 200:500:750 \\
@@ -32,6 +33,7 @@ from cbefore.evaluation.sweep import (
     Objective,
     SweepRow,
     build_profile,
+    indicator_kwargs,
     make_tasks,
     split_specs,
     sweep,
@@ -70,6 +72,16 @@ def register(subparsers: Any) -> None:
         action="append",
         metavar="S,S,...",
         help="signal set to stack, e.g. u_p,u_q (repeat for several; default u_p,u_q,u_r)",
+    )
+    p.add_argument(
+        "--indicator",
+        action="append",
+        metavar="KIND",
+        help=(
+            "indicator to sweep (repeatable): ac1 (the presets'), or ar2[:WINDOW_S[:LAG_S]] "
+            "(AR(2) root modulus, window and lag in seconds; --ac1 does not apply to it); "
+            "default: the preset's"
+        ),
     )
     p.add_argument("--detrend", metavar="W,W,...", help="moving-average windows, samples")
     p.add_argument("--ac1", metavar="W,W,...", help="AC1 windows, samples")
@@ -127,8 +139,12 @@ def parse_grid(args: argparse.Namespace) -> Grid:
             raise ConfigError(f"--lambda {args.thresholds!r}: numbers expected") from e
         if not all(0.0 < t < 1.0 for t in thresholds if t is not None):
             raise ConfigError(f"--lambda {args.thresholds!r}: thresholds in (0, 1)")
+    indicators = tuple(args.indicator) if args.indicator else (None,)
+    for ind in indicators:
+        indicator_kwargs(ind)  # a typed error for a bad spec, before any flight is read
     return Grid(
         signals=signals,
+        indicators=indicators,
         detrend=_ints(args.detrend, "--detrend"),
         ac1=_ints(args.ac1, "--ac1"),
         windows=tuple(windows) or (None,),
@@ -143,7 +159,8 @@ def _fmt(x: float | None, d: int = 2) -> str:
 def table(rows: list[SweepRow]) -> str:
     """Ranked rows as aligned text."""
     head = [
-        "rank", "ok", "signals", "MA", "AC1", "windows", "lambda", "TP", "SysID FP",
+        "rank", "ok", "signals", "indicator", "MA", "window", "windows", "lambda", "TP",
+        "SysID FP",
         "early FP", "lead med s", "err mean (std) s",
     ]  # fmt: skip
     body = [
@@ -151,6 +168,7 @@ def table(rows: list[SweepRow]) -> str:
             str(r.rank),
             "yes" if r.feasible else "no",
             r.signals,
+            r.indicator,
             str(r.detrend),
             str(r.ac1),
             r.windows,
@@ -228,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
             t
             for t in tasks
             if ",".join(t.signals) == best.signals
+            and (t.indicator or "ac1") == best.indicator
             and (t.detrend is None or t.detrend == best.detrend)
             and (t.ac1 is None or t.ac1 == best.ac1)
             and (t.windows is None or ":".join(map(str, t.windows)) == best.windows)

@@ -1,11 +1,15 @@
 """Parameter sweeps: calibrate on a calibration split, score on an evaluation split, rank.
 
-A grid point is (signals, detrend window, AC1 window, detector windows, lambda). For each
-(signals, detrend, AC1, windows) task the E_k references are built from the calibration
+A grid point is (signals, indicator, detrend window, AC1 window, detector windows, lambda);
+the indicator is ``ac1`` (the presets') or ``ar2[:WINDOW_S[:LAG_S]]`` (AR(2) root modulus, the
+AC1 windows do not apply to it). For each (signals, indicator, detrend, AC1, windows) task the
+E_k references are built from the calibration
 flights by the same rule as :func:`cbefore.calibration.calibrate` (nominal: every finite E_k
 while the gate is open; LOC, data-driven: the E_k over the largest window's span ending at
 the LOC label; or the assumed ``ASSUMED_LOC_RANGE``), then every lambda of the grid is scored on the
-evaluation flights with the full cascade (Table 4 metrics).
+evaluation flights with the full cascade (Table 4 metrics). A grid point whose references
+overlap beyond the core's rule (``Profile.check_separation``, which ``cbefore calibrate``
+refuses) is scored anyway and says so in its note.
 
 Ranking objective (:class:`Objective`): grid points whose SysID FP rate and early FP rate
 are within the limits come first; then higher TP rate, then longer median lead time, then
@@ -27,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from cbefore._core import DEFAULT_MAX_ATOMS, Profile, Reference
+from cbefore._core import DEFAULT_MAX_ATOMS, MAX_NOMINAL_IN_LOC, Profile, Reference
 from cbefore.calibration import calibrate
 from cbefore.errors import CbeforeError, ConfigError
 from cbefore.evaluation.baselines import cascade_warnings
@@ -42,6 +46,7 @@ __all__ = [
     "SweepRow",
     "SweepTask",
     "build_profile",
+    "indicator_kwargs",
     "rank",
     "run_task",
     "split_specs",
@@ -56,6 +61,7 @@ class Grid:
     """Values to sweep; None means the preset's value."""
 
     signals: tuple[tuple[str, ...], ...] = (("u_p", "u_q", "u_r"),)
+    indicators: tuple[str | None, ...] = (None,)
     detrend: tuple[int | None, ...] = (None,)
     ac1: tuple[int | None, ...] = (None,)
     windows: tuple[tuple[int, ...] | None, ...] = (None,)
@@ -64,13 +70,33 @@ class Grid:
     @property
     def size(self) -> int:
         """Number of grid points."""
+        n_ac1 = sum(len(self.ac1) if _is_ac1(i) else 1 for i in self.indicators)
         return (
-            len(self.signals)
-            * len(self.detrend)
-            * len(self.ac1)
-            * len(self.windows)
-            * len(self.thresholds)
+            len(self.signals) * n_ac1 * len(self.detrend) * len(self.windows) * len(self.thresholds)
         )
+
+
+def _is_ac1(indicator: str | None) -> bool:
+    return indicator is None or indicator == "ac1"
+
+
+def indicator_kwargs(indicator: str | None) -> dict[str, Any]:
+    """``Profile.from_preset`` / ``calibrate`` keywords of a grid indicator: ``None`` (the
+    preset's), ``ac1``, or ``ar2[:WINDOW_S[:LAG_S]]``."""
+    if indicator is None or indicator == "ac1":
+        return {"indicator": indicator}
+    kind, *params = indicator.split(":")
+    if kind != "ar2" or len(params) > 2:
+        raise ConfigError(f"indicator {indicator!r}; allowed: ac1, ar2[:WINDOW_S[:LAG_S]]")
+    try:
+        vals = [float(v) for v in params]
+    except ValueError:
+        raise ConfigError(f"indicator {indicator!r}: WINDOW_S and LAG_S are seconds") from None
+    return {
+        "indicator": "ar2",
+        "ar2_window_s": vals[0] if vals else None,
+        "ar2_lag_s": vals[1] if len(vals) > 1 else None,
+    }
 
 
 @dataclass(frozen=True)
@@ -89,6 +115,7 @@ class SweepTask:
     evaluation: tuple[FlightSpec, ...]
     loc_reference: str = "data"  # data | assumed
     max_atoms: int = DEFAULT_MAX_ATOMS
+    indicator: str | None = None
 
     def profile_kwargs(self, threshold: float | None) -> dict[str, Any]:
         """The configuration keywords that ``Profile.from_preset`` and ``calibrate`` share."""
@@ -101,6 +128,7 @@ class SweepTask:
             "ac1_window": self.ac1,
             "detector_windows": list(self.windows) if self.windows else None,
             "threshold": threshold,
+            **indicator_kwargs(self.indicator),
         }
 
 
@@ -113,6 +141,7 @@ class SweepRow:
     ac1: int
     windows: str
     threshold: float
+    indicator: str = "ac1"  # the grid's indicator (ac1, ar2[:WINDOW_S[:LAG_S]])
     n_loc: int = 0
     tp: int = 0
     fn: int = 0
@@ -209,6 +238,7 @@ def build_profile(
         max_atoms=task.max_atoms,
         name=f"sweep {task.preset} {'/'.join(task.signals)}",
         loc_times_s=[fl.labels.loc_time_s for fl in loc],
+        refuse_overlap=False,
     )
     return cal.profile
 
@@ -216,12 +246,19 @@ def build_profile(
 def _row(task: SweepTask, prof: Profile, outcomes: list[FlightOutcome]) -> SweepRow:
     s = summarise(outcomes, "sweep")
     _, dw, aw = prof.ews_specs[0]
+    notes = [f"{s.skipped} flight(s) skipped"] if s.skipped else []
+    notes += [
+        f"references overlap: {label} {100 * frac:.0f}% nominal in LOC (calibrate refuses)"
+        for label, _, frac, _ in prof.separation()
+        if frac > MAX_NOMINAL_IN_LOC
+    ]
     return SweepRow(
         signals=",".join(task.signals),
         detrend=dw,
         ac1=aw,
         windows=":".join(str(w) for w in prof.detector_windows),
         threshold=prof.threshold,
+        indicator=task.indicator or "ac1",
         n_loc=s.n_loc,
         tp=s.tp,
         fn=s.fn,
@@ -236,7 +273,7 @@ def _row(task: SweepTask, prof: Profile, outcomes: list[FlightOutcome]) -> Sweep
         lead_median_s=s.lead_median_s,
         error_mean_s=s.error_mean_s,
         error_std_s=s.error_std_s,
-        note=f"{s.skipped} flight(s) skipped" if s.skipped else "",
+        note="; ".join(notes),
     )
 
 
@@ -282,11 +319,19 @@ def make_tasks(
     loc_reference: str = "data",
     max_atoms: int = DEFAULT_MAX_ATOMS,
 ) -> list[SweepTask]:
-    """One task per (signals, detrend, AC1, windows); validates every grid point up front."""
+    """One task per (signals, indicator, detrend, AC1, windows); validates every grid point up
+    front. AC1 windows apply to the ``ac1`` indicator only."""
     if loc_reference not in ("data", "assumed"):
         raise ConfigError(f"loc_reference {loc_reference!r}; allowed: data, assumed")
+    points = [
+        (sig, ind, dw, aw, win)
+        for sig, ind, dw, win in itertools.product(
+            grid.signals, grid.indicators, grid.detrend, grid.windows
+        )
+        for aw in (grid.ac1 if _is_ac1(ind) else (None,))
+    ]
     tasks = []
-    for sig, dw, aw, win in itertools.product(grid.signals, grid.detrend, grid.ac1, grid.windows):
+    for sig, ind, dw, aw, win in points:
         t = SweepTask(
             preset=preset,
             layout=layout,
@@ -300,6 +345,7 @@ def make_tasks(
             evaluation=tuple(evaluation),
             loc_reference=loc_reference,
             max_atoms=max_atoms,
+            indicator=ind,
         )
         for thr in grid.thresholds:
             _check_config(t, thr)
