@@ -170,3 +170,28 @@ def test_sweep_cli(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
                  "--scheduler", "udp://x"]) == 3  # fmt: skip
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_sweep_varies_the_indicator(tiny: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--indicator`` adds the indicator to the grid; AC1 windows apply to AC1 only."""
+    grid = Grid(indicators=("ac1", "ar2:1.0:0.01"), ac1=(25, 50))
+    assert grid.size == 3  # ac1 x {25, 50}, ar2 once
+    specs = find_flights(tiny)
+    cal, ev = split_specs(specs, 0.5)
+    tasks = make_tasks(grid, preset="cinego", layout="betaflight-quadx", calibration=cal,
+                       evaluation=ev)  # fmt: skip
+    assert [(t.indicator, t.ac1) for t in tasks] == [
+        ("ac1", 25),
+        ("ac1", 50),
+        ("ar2:1.0:0.01", None),
+    ]
+    code = main(["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
+                 "--signals", "u_p,u_q", "--lambda", "0.9", "--indicator", "ac1",
+                 "--indicator", "ar2:1.0:0.01", "--json", "--no-progress"])  # fmt: skip
+    assert code == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert sorted((r["indicator"], r["ac1"]) for r in rows) == [("ac1", 50), ("ar2:1.0:0.01", 500)]
+    for bad in ("ar9", "ar2:x", "ar2:1:0.01:3"):
+        assert main(["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
+                     "--indicator", bad]) == 3  # fmt: skip
+    assert "Traceback" not in capsys.readouterr().err
