@@ -152,10 +152,12 @@ def plot_ews_construction(
     manoeuvre_start_s: float | None = None,
     title: str = "",
     path: str | os.PathLike[str] | None = None,
+    indicator: str = "AC1",
 ) -> Figure:
     """How an early-warning signal is built (paper Fig. 3 style), three panels: the raw
-    rotor-speed difference, its moving-average residual, and its lag-1 autocorrelation E_k;
-    the LOC label shaded, the manoeuvre start dotted."""
+    rotor-speed difference, its moving-average residual, and its indicator E_k (``indicator``
+    names it: lag-1 autocorrelation by default; ``ac1`` holds its values, ``ac1_window`` its
+    window whatever the kind); the LOC label shaded, the manoeuvre start dotted."""
     fig, axes = plt.subplots(3, 1, figsize=(10, 6.6), sharex=True)
     t_end = float(max(raw_t[-1] if raw_t.size else 0.0, t[-1] if t.size else 0.0))
     axes[0].plot(raw_t, raw, lw=0.6, color="tab:blue")
@@ -166,7 +168,7 @@ def plot_ews_construction(
     axes[2].plot(t, ac1, lw=0.8, color="tab:purple")
     axes[2].set_ylim(-1.05, 1.05)
     ac = f" (window {ac1_window})" if ac1_window else ""
-    axes[2].set_ylabel(f"AC1 $E_k${ac}")
+    axes[2].set_ylabel(f"{indicator} $E_k${ac}")
     for ax in axes:
         _shade(ax, loc_time_s, t_end, manoeuvre_start_s)
     axes[-1].set_xlabel("time, s")

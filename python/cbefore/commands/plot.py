@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from cbefore._core import rotor_speed_differences
+from cbefore._core import SIGNAL_NAMES, rotor_speed_differences
 from cbefore.errors import ConfigError, LogReadError
 from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, load_flight_file
 from cbefore.plots import (
@@ -37,7 +37,7 @@ from cbefore.stream import run_stream
 
 __all__ = ["read_performance_points", "register"]
 
-_SIGNALS = ("u_p", "u_q", "u_r")
+_SIGNALS = ("u_p", "u_q", "u_r")  # columns of rotor_speed_differences
 
 
 def register(subparsers: Any) -> None:
@@ -57,7 +57,7 @@ def register(subparsers: Any) -> None:
     e = sub.add_parser("ews", help="raw signal, detrended, AC1 of one flight")
     e.add_argument("log", metavar="LOG", help="flight log")
     e.add_argument("--profile", required=True, metavar="FILE", help="profile JSON")
-    e.add_argument("--signal", default="u_q", choices=_SIGNALS, help="signal (default u_q)")
+    e.add_argument("--signal", default="u_q", choices=SIGNAL_NAMES, help="signal (default u_q)")
     e.add_argument("--log-index", type=int, default=0, help="log within the file (default 0)")
     common(e)
     e.set_defaults(func=_run_ews)
@@ -109,8 +109,12 @@ def _run_ews(args: argparse.Namespace) -> int:
     k = names.index(args.signal)
     fl = _flight(args.log, args.log_index)
     res = run_stream(fl.log, prof)
-    raw = rotor_speed_differences(fl.log.rpm, prof.layout)[:, _SIGNALS.index(args.signal)]
+    if args.signal == "u_t":  # the collective: mean rotor speed
+        raw = np.asarray(fl.log.rpm, dtype=np.float64).mean(axis=1)
+    else:
+        raw = rotor_speed_differences(fl.log.rpm, prof.layout)[:, _SIGNALS.index(args.signal)]
     _, dw, aw = prof.ews_specs[k]
+    kind = prof.indicators[k]["kind"]
     fig = plot_ews_construction(
         raw_t=fl.log.t_s,
         raw=raw,
@@ -120,6 +124,7 @@ def _run_ews(args: argparse.Namespace) -> int:
         signal=args.signal,
         detrend_window=dw,
         ac1_window=aw,
+        indicator="AC1" if kind == "ac1" else "AR(2) modulus",
         loc_time_s=fl.labels.loc_time_s,
         manoeuvre_start_s=fl.labels.manoeuvre_start_s,
         title=args.title or f"{fl.name}: early-warning signal {args.signal}",
