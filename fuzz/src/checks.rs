@@ -127,52 +127,74 @@ pub fn special_speed(b: &mut Bytes<'_>) -> f64 {
     }
 }
 
-/// A small indicator chosen by the input: AC1, or an AR(2) fit (either trend, with or
-/// without the amplitude floor).
-fn indicator_from(b: &mut Bytes<'_>) -> cbefore_core::Indicator {
-    let pick = b.u8();
-    if pick % 3 != 0 {
-        return cbefore_core::Indicator::Ac1 {
-            window: 3 + usize::from(pick % 8),
-        };
+/// The signal and indicator of stacked signal `k` from its axis byte `a` and its window byte
+/// `w` (the bytes older inputs used for the axis and the AC1 window, so that they keep their
+/// alignment): `a >= 240` the collective `u_t`; odd `a` in 128..240 an AR(2) fit (lag, window,
+/// trend and amplitude floor from `w`); otherwise the paper's axes and AC1 as before.
+fn signal_from(k: usize, a: u8, w: u8) -> (Axis, cbefore_core::Indicator) {
+    let paper = [Axis::Roll, Axis::Pitch, Axis::Yaw];
+    let axis = if a >= 240 {
+        Axis::Collective
+    } else {
+        paper[(k + usize::from(a)) % 3]
+    };
+    if !(128..240).contains(&a) || a % 2 == 0 {
+        let window = 3 + usize::from(w % 8);
+        return (axis, cbefore_core::Indicator::Ac1 { window });
     }
-    let lag = 1 + usize::from(b.u8() % 3);
-    let trend = if pick & 8 != 0 {
+    let lag = 1 + usize::from(w % 3);
+    let trend = if w & 64 != 0 {
         cbefore_core::Ar2Trend::None
     } else {
         cbefore_core::Ar2Trend::Constant
     };
-    cbefore_core::Indicator::Ar2Modulus(cbefore_core::Ar2Config {
-        window: 2 * lag + 5 + usize::from(b.u8() % 12),
+    let c = cbefore_core::Ar2Config {
+        window: 2 * lag + 5 + usize::from((w / 3) % 12),
         lag,
         trend,
-        min_rms_fraction: if pick & 16 != 0 { 1e-3 } else { 0.0 },
-    })
+        min_rms_fraction: if w & 128 != 0 { 1e-3 } else { 0.0 },
+    };
+    (axis, cbefore_core::Indicator::Ar2Modulus(c))
 }
 
 /// A monitor configuration, layout and references chosen by the input (small windows so that
 /// short inputs get through warm-up into detections and forecasts).
 pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
     let rate = b.pick(&[500.0, 200.0, 100.0, 1000.0, 37.5, 1.0]);
-    let axes = Axis::ALL;
     let n_signals = 1 + usize::from(b.u8() % 3);
     let signals = (0..n_signals)
-        .map(|k| EwsSpec {
-            signal: axes[(k + usize::from(b.u8())) % axes.len()],
-            detrend_window: 1 + usize::from(b.u8() % 6),
-            indicator: indicator_from(b),
+        .map(|k| {
+            let a = b.u8();
+            let detrend_window = 1 + usize::from(b.u8() % 6);
+            let (signal, indicator) = signal_from(k, a, b.u8());
+            EwsSpec {
+                signal,
+                detrend_window,
+                indicator,
+            }
         })
         .collect();
     let d = 2 + usize::from(b.u8() % 3);
     let mut windows = Vec::with_capacity(d);
-    let mut w = 1 + usize::from(b.u8() % 8);
+    let first = b.u8();
+    let mut w = 1 + usize::from(first % 8);
     for _ in 0..d {
         windows.push(w);
         w += 1 + usize::from(b.u8() % 16);
     }
-    // Sometimes calibrated forecast horizons: a fraction of the paper's, the last 0.
+    // Calibrated forecast horizons (a fraction of the paper's, the last 0) from the high bits
+    // of the first window's byte, so that older inputs keep their alignment.
     let big = windows[d - 1];
-    let scale = b.pick(&[f64::NAN, f64::NAN, 0.5, 0.0, 1.7]);
+    let scale = [
+        f64::NAN,
+        f64::NAN,
+        0.5,
+        0.0,
+        1.7,
+        f64::NAN,
+        f64::NAN,
+        f64::NAN,
+    ][usize::from(first >> 5)];
     let forecast_horizons_s = (!scale.is_nan()).then(|| {
         windows
             .iter()
@@ -811,8 +833,13 @@ fn mutant(b: &mut Bytes<'_>, current: &serde_json::Value) -> serde_json::Value {
                 "normal",
                 "cw",
                 "ccw",
-                "u_q"
-            ][usize::from(b.u8()) % 7]
+                "u_q",
+                "u_t",
+                "ac1",
+                "ar2_modulus",
+                "none",
+                "constant"
+            ][usize::from(b.u8()) % 12]
         ),
     }
 }
