@@ -175,6 +175,9 @@ class Gcs:
     params: dict[str, float] = field(default_factory=dict)
     acks: list[tuple[int, int]] = field(default_factory=list)
     esc_rpm: list[tuple[float | None, tuple[float, ...]]] = field(default_factory=list)
+    #: STATUSTEXT of other components of the vehicle's system, stamped with the sender clock
+    #: of the last ATTITUDE heard before it (a late stamp: lead times from it are lower bounds)
+    forwarded_texts: list[tuple[float | None, int, str]] = field(default_factory=list)
     on_message: Callable[[Any], None] | None = None
     _hb_sent: float = 0.0
 
@@ -184,6 +187,8 @@ class Gcs:
         if t == "BAD_DATA" or msg.get_srcSystem() != self.target_system:
             return
         if msg.get_srcComponent() != self.target_component:
+            if t == "STATUSTEXT":  # e.g. the daemon's (component 191), forwarded by ArduPilot
+                self.forwarded_texts.append((self.tb, int(msg.severity), str(msg.text)))
             if self.on_message is not None:
                 self.on_message(msg)
             return
@@ -382,6 +387,7 @@ class Sitl:
     instance: int | None = None
     speedup: float = 1.0
     pid: int | None = None  # PX4: the px4 process run.sh started
+    _restart: Callable[[], tuple[subprocess.Popen[bytes], Gcs]] | None = None
 
     def logs(self, suffix: str) -> list[Path]:
         """The onboard logs this run wrote (``.bin`` DataFlash, ``.ulg`` ULog), oldest first."""
@@ -389,8 +395,17 @@ class Sitl:
         return sorted((p for p in found if p.name != "eeprom.bin"), key=lambda p: p.stat().st_mtime)
 
     def stop(self) -> None:
+        """Closes the ground station and kills the autopilot's process group."""
         self.gcs.close()
         _kill_group(self.proc, self.pid)
+
+    def restart(self) -> None:
+        """Kills the autopilot and starts it again in the same folder and instance (an
+        autopilot reboot as the daemon's link sees it); a new ground station connects."""
+        if self._restart is None:
+            raise NotImplementedError(f"restart of {self.kind}")
+        self.stop()
+        self.proc, self.gcs = self._restart()
 
 
 def _fresh_folder(base: Path | None, name: str) -> Path:
@@ -403,6 +418,33 @@ def _fresh_folder(base: Path | None, name: str) -> Path:
     return folder
 
 
+def _start_arducopter(
+    run: Path, inst: int, speedup: float, wipe: bool, esc_hz: float, vib_mot_max: float
+) -> tuple[subprocess.Popen[bytes], Gcs]:
+    out = run / "arducopter.out"
+    cmd = [
+        str(ardupilot_binary()), "--model", "quad", "--speedup", f"{speedup:g}",
+        "--defaults", str(SITL_DIR / "copter.parm"), f"-I{inst}", *(["-w"] if wipe else []),
+    ]  # fmt: skip
+    with out.open("ab") as fout:
+        proc = subprocess.Popen(
+            cmd, cwd=run, stdout=fout, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+    try:
+        # serial0 first: SITL waits for it before it opens serial1 (the daemon's)
+        gcs = _connect(f"tcp:127.0.0.1:{5760 + 10 * inst}", 60.0, proc, out)
+        gcs.set_message_interval(30, esc_hz)  # ATTITUDE
+        gcs.set_message_interval(11030, esc_hz)  # ESC_TELEMETRY_1_TO_4
+        gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT
+        gcs.set_param("SIM_VIB_MOT_MAX", vib_mot_max)
+        gcs.fly_for(0.1)  # the sender clock is running
+    except BaseException:
+        _kill_group(proc)
+        raise
+    return proc, gcs
+
+
 @contextlib.contextmanager
 def ardupilot(
     folder: Path | None = None,
@@ -413,39 +455,22 @@ def ardupilot(
     instance: int | None = None,
 ) -> Iterator[Sitl]:
     """ArduCopter SITL (``--model quad``, the copter defaults) in ``folder``/ardupilot-I<n>,
-    started fresh (``-w``), with ``SIM_VIB_MOT_MAX`` set (rotor speed in ESC telemetry) and the
-    ground station's ATTITUDE and ESC telemetry at ``esc_hz`` on serial0."""
-    binary = ardupilot_binary()
-    _require(binary, "ArduCopter SITL")
+    started fresh (``-w``), with ``SIM_VIB_MOT_MAX`` set (rotor speed in ESC telemetry; 0
+    makes every rpm 0) and the ground station's ATTITUDE and ESC telemetry at ``esc_hz`` on
+    serial0. The daemon's link is serial1 (:attr:`Sitl.daemon_url`)."""
+    _require(ardupilot_binary(), "ArduCopter SITL")
     names = [f"ardupilot-I{i}" for i in ((instance,) if instance is not None else INSTANCES)]
     with _locked(names) as name:
         inst = int(name.rsplit("I", 1)[1])
         run = _fresh_folder(folder, name)
-        out = run / "arducopter.out"
-        cmd = [
-            str(binary), "--model", "quad", "--speedup", f"{speedup:g}",
-            "--defaults", str(SITL_DIR / "copter.parm"), f"-I{inst}", "-w",
-        ]  # fmt: skip
-        with out.open("wb") as fout:
-            proc = subprocess.Popen(
-                cmd, cwd=run, stdout=fout, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True,
-            )  # fmt: skip
-        gcs: Gcs | None = None
-        sitl: Sitl | None = None
+        proc, gcs = _start_arducopter(run, inst, speedup, True, esc_hz, vib_mot_max)
+        url = f"tcp:127.0.0.1:{5762 + 10 * inst}"
+        sitl = Sitl("ardupilot", proc, run, url, gcs, inst, speedup)
+        sitl._restart = lambda: _start_arducopter(run, inst, speedup, False, esc_hz, vib_mot_max)
         try:
-            base = 5760 + 10 * inst
-            gcs = _connect(f"tcp:127.0.0.1:{base}", 60.0, proc, out)
-            sitl = Sitl("ardupilot", proc, run, f"tcp:127.0.0.1:{base + 2}", gcs, inst, speedup)
-            gcs.set_message_interval(30, esc_hz)  # ATTITUDE
-            gcs.set_message_interval(11030, esc_hz)  # ESC_TELEMETRY_1_TO_4
-            gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT
-            gcs.set_param("SIM_VIB_MOT_MAX", vib_mot_max)
             yield sitl
         finally:
-            if gcs is not None:
-                gcs.close()
-            _kill_group(proc)
+            sitl.stop()
 
 
 def ardupilot_takeoff(gcs: Gcs, alt: float = 10.0, wall_s: float = 180.0) -> None:
