@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import signal
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +28,11 @@ import pytest
 
 import cbefore
 from cbefore.sources import read_log
+from shared_logs import SITL, need
 from support import sitl
 from support.harness import Daemon, read_event_log, wait_for
 
-NOMINAL_TLOG = sitl.SITL_DIR.parent / "data" / "sitl" / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"  # fmt: skip
+NOMINAL_TLOG = SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
 SPEEDUP = 4.0
 ALT = 10.0
 MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]  # position steps (north, east), m
@@ -48,34 +48,13 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@dataclass
-class Flight:
-    """What one SITL flight left behind, for the tests to check."""
-
-    gcs: sitl.Gcs
-    events: list[dict[str, Any]]
-    stderr: str
-    marks: dict[str, float] = field(default_factory=dict)  # sender-clock times of phases
-    folder: Path | None = None
-    bin_logs: list[Path] = field(default_factory=list)
-
-    def states(self) -> list[dict[str, Any]]:
-        return [e for e in self.events if e["event"] == "state"]
-
-    def daemon_texts(self, max_severity: int = WARNING) -> list[tuple[float | None, int, str]]:
-        """The daemon's forwarded STATUSTEXT of ``max_severity`` or worse."""
-        return [x for x in self.gcs.forwarded_texts if x[1] <= max_severity and "cbefore" in x[2]]
-
-
 @pytest.fixture(scope="module")
 def profile_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The 200 Hz {u_p, u_q} profile of the shared nominal SITL tlog, Quad-Plus layout."""
-    if not NOMINAL_TLOG.is_file():
-        pytest.skip(f"calibration flight {NOMINAL_TLOG} absent")
     out = tmp_path_factory.mktemp("sitl_profile") / "sitl_quadplus.json"
     from cbefore.cli import main
 
-    argv = ["calibrate", str(NOMINAL_TLOG), "--preset", "cinego", "--layout"]
+    argv = ["calibrate", str(need(NOMINAL_TLOG)), "--preset", "cinego", "--layout"]
     argv += ["ardupilot-quadplus", "--rate", "200", "--signals", "u_p,u_q", "-o", str(out)]
     argv += ["--idle-rpm", str(IDLE_RPM)]
     assert main(argv) == 0
@@ -93,12 +72,6 @@ def _daemon(tmp: Path, s: sitl.Sitl, profile: Path) -> Daemon:
     return d
 
 
-def _finish(d: Daemon, s: sitl.Sitl, gcs: sitl.Gcs, marks: dict[str, float]) -> Flight:
-    code = d.stop(signal.SIGTERM)
-    assert code == 0, d.stderr()[-2000:]
-    return Flight(gcs, read_event_log(d), d.stderr(), marks, s.folder, s.logs(".bin"))
-
-
 def _take_off_and_move(gcs: sitl.Gcs, marks: dict[str, float], hover_s: float = 6.0) -> None:
     sitl.ardupilot_takeoff(gcs, ALT)
     marks["airborne"] = gcs.tb or math.nan
@@ -110,7 +83,7 @@ def _take_off_and_move(gcs: sitl.Gcs, marks: dict[str, float], hover_s: float = 
 
 
 @pytest.fixture(scope="module")
-def nominal(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
+def nominal(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
     with sitl.ardupilot(run_dir / "nominal", speedup=SPEEDUP) as s:
         d = _daemon(run_dir, s, profile_file)
         try:
@@ -119,15 +92,14 @@ def nominal(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
             sitl.land(s.gcs)
             marks["landed"] = s.gcs.tb or math.nan
             s.gcs.fly_for(2.0)
-            flight = _finish(d, s, s.gcs, marks)
+            flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)
-    flight.bin_logs = sorted((run_dir / "nominal").rglob("*.BIN"))
     yield flight
 
 
 @pytest.fixture(scope="module")
-def ffhigh(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
+def ffhigh(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
     with sitl.ardupilot(run_dir / "ffhigh", speedup=SPEEDUP) as s:
         d = _daemon(run_dir, s, profile_file)
         gcs = s.gcs
@@ -145,7 +117,7 @@ def ffhigh(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
                 gcs.goto_local(*[(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)][k], ALT)
                 k += 1
             gcs.fly_for(1.0)
-            flight = _finish(d, s, gcs, marks)
+            flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)
     yield flight
@@ -154,7 +126,7 @@ def ffhigh(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
 # --- nominal flight ----------------------------------------------------------------------------
 
 
-def test_nominal_flight_reaches_nominal_without_warning(nominal: Flight) -> None:
+def test_nominal_flight_reaches_nominal_without_warning(nominal: sitl.Flight) -> None:
     m = nominal.marks
     assert nominal.gcs.loc_time() is None and nominal.gcs.max_tilt_deg() < 45.0
     states = [e["state"] for e in nominal.states()]
@@ -168,7 +140,7 @@ def test_nominal_flight_reaches_nominal_without_warning(nominal: Flight) -> None
     assert m["landed"] > m["moved"] > m["airborne"]
 
 
-def test_nominal_flight_has_no_gap(nominal: Flight) -> None:
+def test_nominal_flight_has_no_gap(nominal: sitl.Flight) -> None:
     # the link was loopback and never interrupted: the daemon saw no gap and no link loss
     counters = nominal.events[-1]["counters"]
     assert counters["gaps_by_timer"] == 0 and counters["link_losses"] == 0, counters
@@ -182,14 +154,14 @@ def test_nominal_flight_has_no_gap(nominal: Flight) -> None:
     "reason in the event log and the STATUSTEXT 'degraded: telemetry gap'; helper daemon is "
     "fixing the flat-signal message (remove this mark when that lands)",
 )
-def test_nominal_flight_degraded_states_name_their_true_reason(nominal: Flight) -> None:
+def test_nominal_flight_degraded_states_name_their_true_reason(nominal: sitl.Flight) -> None:
     degraded = [e for e in nominal.states() if e["state"] == "degraded"]
     named = [e["reason"] for e in degraded]
     assert all(r is not None and r not in ("gap", "link_lost") for r in named), named
     assert not [x for x in nominal.gcs.forwarded_texts if "gap" in x[2]]
 
 
-def test_quadplus_layout_reads_roll_and_pitch_of_sitl(nominal: Flight) -> None:
+def test_quadplus_layout_reads_roll_and_pitch_of_sitl(nominal: sitl.Flight) -> None:
     # Independent check of the layout on the real autopilot: the rolling difference of
     # ardupilot-quadplus follows the roll acceleration the controller commands (it is the
     # controller's own output), much better than the Quad-X formula on the same speeds.
@@ -217,9 +189,10 @@ def test_quadplus_layout_reads_roll_and_pitch_of_sitl(nominal: Flight) -> None:
     assert plus_p > x_p + 0.1, (plus_p, x_p)
 
 
-def test_dataflash_bin_of_the_flight_reads(nominal: Flight) -> None:
-    assert nominal.bin_logs, f"no DataFlash log under {nominal.folder}"
-    logs = read_log(nominal.bin_logs[-1])
+def test_dataflash_bin_of_the_flight_reads(nominal: sitl.Flight) -> None:
+    bins = nominal.logs(".bin")
+    assert bins, f"no DataFlash log under {nominal.folder}"
+    logs = read_log(bins[-1])
     assert len(logs) == 1
     log = logs[0]
     assert log.format == "dataflash" and log.rpm.shape[1] == 4
@@ -255,7 +228,7 @@ def test_dataflash_bin_of_the_flight_reads(nominal: Flight) -> None:
 # --- crash recipe ------------------------------------------------------------------------------
 
 
-def test_ffhigh_warns_before_loc(ffhigh: Flight) -> None:
+def test_ffhigh_warns_before_loc(ffhigh: sitl.Flight) -> None:
     change = ffhigh.marks["change"]
     loc = ffhigh.gcs.loc_time(change)
     assert loc is not None, f"ffhigh did not crash (max tilt {ffhigh.gcs.max_tilt_deg(change)})"
@@ -312,7 +285,7 @@ def test_reconnects_and_monitors_after_autopilot_restart(run_dir: Path, profile_
 
 
 @pytest.fixture(scope="module")
-def zero_rpm(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
+def zero_rpm(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
     with sitl.ardupilot(run_dir / "zero_rpm", speedup=SPEEDUP, vib_mot_max=0.0) as s:
         d = _daemon(run_dir, s, profile_file)
         try:
@@ -321,13 +294,13 @@ def zero_rpm(run_dir: Path, profile_file: Path) -> Iterator[Flight]:
             marks["airborne"] = s.gcs.tb or math.nan
             s.gcs.fly_for(12.0)
             marks["end"] = s.gcs.tb or math.nan
-            flight = _finish(d, s, s.gcs, marks)
+            flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)
     yield flight
 
 
-def test_zero_rpm_stream_arrives_while_flying(zero_rpm: Flight) -> None:
+def test_zero_rpm_stream_arrives_while_flying(zero_rpm: sitl.Flight) -> None:
     # the scenario: a 200 Hz ESC stream whose rpm are all 0 while the copter flies
     m = zero_rpm.marks
     rows = [rpm for tb, rpm in zero_rpm.gcs.esc_rpm if tb is not None and m["airborne"] < tb]
@@ -344,7 +317,7 @@ def test_zero_rpm_stream_arrives_while_flying(zero_rpm: Flight) -> None:
     "up); helper daemon is adding the rotors-stopped 'not monitored' message (remove this "
     "mark when that lands)",
 )
-def test_zero_rpm_daemon_says_not_monitored(zero_rpm: Flight) -> None:
+def test_zero_rpm_daemon_says_not_monitored(zero_rpm: sitl.Flight) -> None:
     reasons = [e["reason"] for e in zero_rpm.states()]
     assert "rotors_stopped" in reasons, reasons
     said = [x for x in zero_rpm.gcs.forwarded_texts if "not monitored" in x[2].lower()]

@@ -43,11 +43,13 @@ from cbefore.sources._dialect import DIALECT_NAME, load_dialect
 __all__ = [
     "ARDUPILOT_RECIPES",
     "PX4_RECIPES",
+    "Flight",
     "Gcs",
     "Sitl",
     "SitlError",
     "ardupilot",
     "ardupilot_binary",
+    "finish_flight",
     "px4",
     "px4_run_script",
 ]
@@ -389,11 +391,6 @@ class Sitl:
     pid: int | None = None  # PX4: the px4 process run.sh started
     _restart: Callable[[], tuple[subprocess.Popen[bytes], Gcs]] | None = None
 
-    def logs(self, suffix: str) -> list[Path]:
-        """The onboard logs this run wrote (``.bin`` DataFlash, ``.ulg`` ULog), oldest first."""
-        found = [p for p in self.folder.rglob("*") if p.suffix.lower() == suffix.lower()]
-        return sorted((p for p in found if p.name != "eeprom.bin"), key=lambda p: p.stat().st_mtime)
-
     def stop(self) -> None:
         """Closes the ground station and kills the autopilot's process group."""
         self.gcs.close()
@@ -512,6 +509,7 @@ def px4(folder: Path | None = None, *, speed_factor: float = 1.0) -> Iterator[Si
             first = proc.stdout.readline().decode().strip()
             pid = int(first) if first.isdigit() else None
             proc.wait(10)
+            proc.stdout.close()
             if pid is None:
                 raise SitlError(f"run.sh printed no PID: {first!r}")
             gcs = _connect("udpin:127.0.0.1:14550", 60.0, proc, run / "run" / "px4.out")
@@ -563,3 +561,49 @@ def px4_takeoff(gcs: Gcs, alt: float = 2.0, wall_s: float = 120.0) -> None:
     gcs.fly_for(30.0, lambda: gcs.alt is not None and gcs.alt > alt)
     if gcs.alt is None or gcs.alt < alt:
         raise SitlError(f"PX4 take-off reached only {gcs.alt} m")
+
+
+@dataclass
+class Flight:
+    """What one SITL flight with the daemon left behind, for the tests to check: the ground
+    station, the daemon's event log and stderr, sender-clock marks of the flight's phases, the
+    run folder (with the autopilot's onboard logs)."""
+
+    gcs: Gcs
+    events: list[dict[str, Any]]
+    stderr: str
+    marks: dict[str, float] = field(default_factory=dict)
+    folder: Path | None = None
+
+    def states(self) -> list[dict[str, Any]]:
+        return [e for e in self.events if e["event"] == "state"]
+
+    def warnings_before(self, t: float) -> list[dict[str, Any]]:
+        """The daemon's forecast and LOC states before sender time ``t``."""
+        return [
+            e
+            for e in self.states()
+            if e["state"] in ("forecast", "loc") and (e["t"] is None or e["t"] < t)
+        ]
+
+    def daemon_texts(self, max_severity: int = 4) -> list[tuple[float | None, int, str]]:
+        """The daemon's STATUSTEXT as the ground station heard it (forwarded by the
+        autopilot), of ``max_severity`` (MAV_SEVERITY, default WARNING) or worse."""
+        return [x for x in self.gcs.forwarded_texts if x[1] <= max_severity and "cbefore" in x[2]]
+
+    def logs(self, suffix: str) -> list[Path]:
+        """The onboard logs of the flight (``.bin``, ``.ulg``), oldest first."""
+        if self.folder is None:
+            return []
+        found = [p for p in self.folder.rglob("*") if p.suffix.lower() == suffix.lower()]
+        return sorted((p for p in found if p.name != "eeprom.bin"), key=lambda p: p.stat().st_mtime)
+
+
+def finish_flight(daemon: Any, s: Sitl, marks: dict[str, float]) -> Flight:
+    """Stops ``daemon`` (a :class:`support.harness.Daemon`) with SIGTERM, checks it exited 0
+    and its event log is intact, and records the flight."""
+    from .harness import read_event_log
+
+    code = daemon.stop(signal.SIGTERM)
+    assert code == 0, daemon.stderr()[-2000:]
+    return Flight(s.gcs, read_event_log(daemon), daemon.stderr(), marks, s.folder)
