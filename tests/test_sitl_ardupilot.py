@@ -28,19 +28,11 @@ import pytest
 
 import cbefore
 from cbefore.sources import read_log
-from shared_logs import SITL, need
 from support import sitl
 from support.harness import Daemon, read_event_log, wait_for
 
-NOMINAL_TLOG = SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
 SPEEDUP = 4.0
 ALT = 10.0
-MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]  # position steps (north, east), m
-#: Activity gate: ArduCopter never commands less than MOT_SPIN_MIN (default 0.15) in flight,
-#: which SITL reports as 0.15 x SIM_VIB_MOT_MAX 250 x 60 rpm. Below it the copter is on the
-#: ground spooling down (without this gate, idle 0, a touchdown was monitored and warned once
-#: in three landings).
-IDLE_RPM = 0.15 * 250 * 60
 WARNING = 4  # MAV_SEVERITY_WARNING: the daemon's forecast; CRITICAL (2) is its LOC
 
 pytestmark = pytest.mark.skipif(
@@ -51,14 +43,7 @@ pytestmark = pytest.mark.skipif(
 @pytest.fixture(scope="module")
 def profile_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The 200 Hz {u_p, u_q} profile of the shared nominal SITL tlog, Quad-Plus layout."""
-    out = tmp_path_factory.mktemp("sitl_profile") / "sitl_quadplus.json"
-    from cbefore.cli import main
-
-    argv = ["calibrate", str(need(NOMINAL_TLOG)), "--preset", "cinego", "--layout"]
-    argv += ["ardupilot-quadplus", "--rate", "200", "--signals", "u_p,u_q", "-o", str(out)]
-    argv += ["--idle-rpm", str(IDLE_RPM)]
-    assert main(argv) == 0
-    return out
+    return sitl.ardupilot_profile(tmp_path_factory.mktemp("sitl_profile") / "sitl_quadplus.json")
 
 
 @pytest.fixture(scope="module")
@@ -72,26 +57,12 @@ def _daemon(tmp: Path, s: sitl.Sitl, profile: Path) -> Daemon:
     return d
 
 
-def _take_off_and_move(gcs: sitl.Gcs, marks: dict[str, float], hover_s: float = 6.0) -> None:
-    sitl.ardupilot_takeoff(gcs, ALT)
-    marks["airborne"] = gcs.tb or math.nan
-    gcs.fly_for(hover_s)
-    for n, e in MOVES:
-        gcs.goto_local(n, e, ALT)
-        gcs.fly_for(6.0)
-    marks["moved"] = gcs.tb or math.nan
-
-
 @pytest.fixture(scope="module")
 def nominal(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
     with sitl.ardupilot(run_dir / "nominal", speedup=SPEEDUP) as s:
         d = _daemon(run_dir, s, profile_file)
         try:
-            marks: dict[str, float] = {"start": s.gcs.tb or 0.0}
-            _take_off_and_move(s.gcs, marks)
-            sitl.land(s.gcs)
-            marks["landed"] = s.gcs.tb or math.nan
-            s.gcs.fly_for(2.0)
+            marks = sitl.fly_ardupilot(s.gcs, "none", ALT)
             flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)
@@ -102,21 +73,8 @@ def nominal(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
 def ffhigh(run_dir: Path, profile_file: Path) -> Iterator[sitl.Flight]:
     with sitl.ardupilot(run_dir / "ffhigh", speedup=SPEEDUP) as s:
         d = _daemon(run_dir, s, profile_file)
-        gcs = s.gcs
         try:
-            marks: dict[str, float] = {"start": gcs.tb or 0.0}
-            _take_off_and_move(gcs, marks)
-            gcs.fly_for(3.0)
-            marks["change"] = gcs.tb or math.nan
-            for name, value in sitl.ARDUPILOT_RECIPES["ffhigh"]:
-                gcs.set_param(name, value)
-            k = 0
-            while not gcs.fly_for(4.0, lambda: gcs.loc_time(marks["change"]) is not None):
-                if k == 4:
-                    break
-                gcs.goto_local(*[(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)][k], ALT)
-                k += 1
-            gcs.fly_for(1.0)
+            marks = sitl.fly_ardupilot(s.gcs, "ffhigh", ALT)
             flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)

@@ -32,7 +32,6 @@ from support.harness import Daemon
 
 SPEED = 4.0  # PX4_SIM_SPEED_FACTOR
 ESC_HZ = 100.0
-ESC_STATUS = 291
 
 pytestmark = pytest.mark.skipif(
     not sitl.px4_run_script().is_file(), reason=f"no PX4 SITL at {sitl.PX4_DIR}"
@@ -50,27 +49,9 @@ def _fly(run: Path, name: str, recipe: str) -> sitl.Flight:
             run, s.daemon_url, "--preset", "cinego", "--layout", "px4-quadx",
             "--rate", f"{ESC_HZ:g}",
         )  # fmt: skip
-        gcs = s.gcs
         try:
             d.wait_ready(30.0)
-            gcs.set_message_interval(30, 50)  # ATTITUDE (LOC reference)
-            gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT (altitude)
-            gcs.set_message_interval(ESC_STATUS, ESC_HZ)
-            marks: dict[str, float] = {"start": gcs.tb or 0.0}
-            sitl.px4_takeoff(gcs, 2.0)
-            marks["airborne"] = gcs.tb or math.nan
-            gcs.fly_for(8.0)
-            marks["hovered"] = gcs.tb or math.nan
-            if recipe == "none":
-                sitl.land(gcs)
-                marks["landed"] = gcs.tb or math.nan
-            else:
-                for pname, value in sitl.PX4_RECIPES[recipe]:
-                    gcs.set_param(pname, value)
-                marks["change"] = gcs.tb or math.nan
-                gcs.fly_for(8.0, lambda: gcs.loc_time(marks["hovered"]) is not None)
-            gcs.fly_for(3.0)
-            marks["end"] = gcs.tb or math.nan
+            marks = sitl.fly_px4(s.gcs, recipe)
             flight = sitl.finish_flight(d, s, marks)
         finally:
             d.stop(signal.SIGKILL)

@@ -49,7 +49,10 @@ __all__ = [
     "SitlError",
     "ardupilot",
     "ardupilot_binary",
+    "ardupilot_profile",
     "finish_flight",
+    "fly_ardupilot",
+    "fly_px4",
     "px4",
     "px4_run_script",
 ]
@@ -488,10 +491,13 @@ def land(gcs: Gcs, sender_s: float = 60.0) -> None:
 
 
 @contextlib.contextmanager
-def px4(folder: Path | None = None, *, speed_factor: float = 1.0) -> Iterator[Sitl]:
+def px4(
+    folder: Path | None = None, *, speed_factor: float = 1.0, esc_hz: float = 100.0
+) -> Iterator[Sitl]:
     """PX4 SITL (SIH quadrotor) started by ``run.sh`` in a fresh folder; the ground station on
     UDP 14550, the daemon's onboard link ``udpin:127.0.0.1:14540`` (fixed ports: one at a time).
-    ``speed_factor`` is PX4's ``PX4_SIM_SPEED_FACTOR``."""
+    ``speed_factor`` is PX4's ``PX4_SIM_SPEED_FACTOR``; the ground station gets ATTITUDE at
+    50 Hz and ESC_STATUS at ``esc_hz``."""
     script = px4_run_script()
     _require(script, "PX4 SITL")
     with _locked(["px4"]):
@@ -513,6 +519,10 @@ def px4(folder: Path | None = None, *, speed_factor: float = 1.0) -> Iterator[Si
             if pid is None:
                 raise SitlError(f"run.sh printed no PID: {first!r}")
             gcs = _connect("udpin:127.0.0.1:14550", 60.0, proc, run / "run" / "px4.out")
+            gcs.set_message_interval(30, 50)  # ATTITUDE (the sender clock, LOC)
+            gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT (altitude)
+            gcs.set_message_interval(291, esc_hz)  # ESC_STATUS
+            gcs.fly_for(0.1)
             yield Sitl("px4", proc, run, "udpin:127.0.0.1:14540", gcs, None, speed_factor, pid)
         finally:
             if gcs is not None:
@@ -607,3 +617,94 @@ def finish_flight(daemon: Any, s: Sitl, marks: dict[str, float]) -> Flight:
     code = daemon.stop(signal.SIGTERM)
     assert code == 0, daemon.stderr()[-2000:]
     return Flight(s.gcs, read_event_log(daemon), daemon.stderr(), marks, s.folder)
+
+
+# --- the flights the tests and benches/sitl_live.py fly ----------------------------------------
+
+#: Position steps (north, east) in m of :func:`fly_ardupilot`, 6 s each.
+MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]
+#: Steps that excite the copter after a gain change, 4 s each, until LOC.
+EXCITE = [(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)]
+
+
+def fly_ardupilot(
+    gcs: Gcs, recipe: str, alt: float = 10.0, hover_s: float = 6.0
+) -> dict[str, float]:
+    """GUIDED take-off to ``alt``, hover, :data:`MOVES`; then for ``none`` a landing until
+    disarmed, else the gain change of ``ARDUPILOT_RECIPES[recipe]`` and :data:`EXCITE` steps
+    until LOC. Returns the sender-clock marks: start, airborne, moved, then landed or change
+    (set just before the first PARAM_SET), and end."""
+    marks = {"start": gcs.tb or 0.0}
+    ardupilot_takeoff(gcs, alt)
+    marks["airborne"] = gcs.tb or math.nan
+    gcs.fly_for(hover_s)
+    for n, e in MOVES:
+        gcs.goto_local(n, e, alt)
+        gcs.fly_for(6.0)
+    marks["moved"] = gcs.tb or math.nan
+    if recipe == "none":
+        land(gcs)
+        marks["landed"] = gcs.tb or math.nan
+        gcs.fly_for(2.0)
+    else:
+        gcs.fly_for(3.0)
+        marks["change"] = gcs.tb or math.nan
+        for name, value in ARDUPILOT_RECIPES[recipe]:
+            gcs.set_param(name, value)
+        for step in [*EXCITE, None]:
+            if gcs.fly_for(4.0, lambda: gcs.loc_time(marks["change"]) is not None) or not step:
+                break
+            gcs.goto_local(*step, alt)
+        gcs.fly_for(1.0)
+    marks["end"] = gcs.tb or math.nan
+    return marks
+
+
+def fly_px4(gcs: Gcs, recipe: str, hover_s: float = 8.0) -> dict[str, float]:
+    """PX4 take-off, hover; then for ``none`` a landing until disarmed, else the change of
+    ``PX4_RECIPES[recipe]`` and up to 8 s waiting for LOC. Marks: start, airborne, hovered
+    (= change, just before the first PARAM_SET), landed, end."""
+    marks = {"start": gcs.tb or 0.0}
+    px4_takeoff(gcs, 2.0)
+    marks["airborne"] = gcs.tb or math.nan
+    gcs.fly_for(hover_s)
+    marks["hovered"] = gcs.tb or math.nan
+    if recipe == "none":
+        land(gcs)
+        marks["landed"] = gcs.tb or math.nan
+    else:
+        marks["change"] = marks["hovered"]
+        for name, value in PX4_RECIPES[recipe]:
+            gcs.set_param(name, value)
+        gcs.fly_for(8.0, lambda: gcs.loc_time(marks["hovered"]) is not None)
+    gcs.fly_for(3.0)
+    marks["end"] = gcs.tb or math.nan
+    return marks
+
+
+# --- the daemon's profile for ArduCopter SITL --------------------------------------------------
+
+#: The calibration flight: a nominal aggressive SITL flight in ../shared/data (fly.py, not
+#: flown by the tests).
+SITL_NOMINAL_TLOG = _SHARED / "data" / "sitl" / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"  # fmt: skip
+#: Activity gate of that profile: ArduCopter never commands less than MOT_SPIN_MIN (default
+#: 0.15) in flight, which SITL reports as 0.15 x SIM_VIB_MOT_MAX 250 x 60 rpm; below it the
+#: copter is on the ground spooling down. (With the gate off, idle 0, one touchdown in three
+#: was monitored and warned: forecast then LOC 2 s after "SIM Hit ground".)
+SITL_IDLE_RPM = 0.15 * 250 * 60
+
+
+def ardupilot_profile(out: Path) -> Path:
+    """Calibrates the 200 Hz {u_p, u_q} profile (preset cinego's method, Quad-Plus layout,
+    :data:`SITL_IDLE_RPM` gate) on :data:`SITL_NOMINAL_TLOG` into ``out``; skips the test when
+    the flight is absent."""
+    if not SITL_NOMINAL_TLOG.is_file():
+        pytest.skip(f"calibration flight {SITL_NOMINAL_TLOG} absent")
+    from cbefore.cli import main
+
+    argv = ["calibrate", str(SITL_NOMINAL_TLOG), "--preset", "cinego"]
+    argv += ["--layout", "ardupilot-quadplus", "--rate", "200", "--signals", "u_p,u_q"]
+    argv += ["--idle-rpm", f"{SITL_IDLE_RPM:g}", "-o", str(out)]
+    if main(argv) != 0:
+        raise SitlError(f"calibration on {SITL_NOMINAL_TLOG} failed")
+    return out
