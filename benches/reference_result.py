@@ -9,8 +9,8 @@
    assumed LOC distribution; ``cbefore evaluate --baselines`` on the evaluation set.
 2. Real Betaflight logs (/work/shared/data/real, nominal only): false alarms of the
    simulator-calibrated cinego profiles and of the built-in profile.
-3. ArduPilot SITL tlogs (/work/shared/data/sitl, 200 Hz, ArduPilot motor order): profiles at
-   200 Hz calibrated on ``nominal-aggressive-1`` (assumed LOC), evaluated on the other six logs
+3. ArduPilot SITL tlogs (/work/shared/data/sitl, 200 Hz, Quad-Plus motor order): profiles at
+   200 Hz calibrated on ``nominal-aggressive-1`` (assumed LOC), evaluated on the other logs
    (LOC from attitude, manoeuvre start = the first gain change, from the data README).
 
 Every command is run through the ``cbefore`` CLI and written to ``OUT/README.md``. The
@@ -42,7 +42,11 @@ SITL_MANOEUVRE_LOG_S = {
     "ardupilot-copter-4.7dev-sitl-rate-ff-raised-crash.tlog": 63.3,
     "ardupilot-copter-4.7dev-sitl-rate-p-raised-oscillation-no-crash.tlog": 63.3,
     "ardupilot-copter-4.7dev-sitl-rate-d-raised-oscillation-no-crash.tlog": 63.3,
+    # its first PARAM_VALUE echo of ATC_RAT_RLL_FF 8 (the data README gives no number)
+    "ardupilot-copter-4.7dev-sitl-ff8-crash.tlog": 126.7,
 }
+#: The shared SITL flights are ArduCopter SITL's ``--model quad``: Quad-Plus (FRAME_TYPE 0).
+SITL_LAYOUT = "ardupilot-quadplus"
 SITL_CALIBRATION = "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
 
 COMMANDS: list[str] = []
@@ -182,7 +186,7 @@ def sitl_part(data: Path, out: Path, jobs: int) -> None:
     for sk, sig in SIGNAL_SETS.items():
         p = data / f"sitl_profile_{sk}_assumed.json"
         sh(["cbefore", "calibrate", str(sitl / SITL_CALIBRATION), "--preset", "cinego",
-            "--layout", "ardupilot-quadx", "--rate", "200", "--signals", sig, "-o", str(p),
+            "--layout", SITL_LAYOUT, "--rate", "200", "--signals", sig, "-o", str(p),
             "--name", f"sitl 200 Hz {sk} assumed-LOC"])  # fmt: skip
         name_calibration_flights(p, [sitl / SITL_CALIBRATION])
         prof_args += ["--profile", f"{sk} assumed={p}"]
@@ -225,7 +229,7 @@ def write_readme(out: Path, commands: list[str]) -> None:
         ("cinego", "Simulator, cinego (5-inch, preset cinego)"),
         ("datacan75", "Simulator, datacan75 (75 mm whoop, preset datacan75)"),
         ("real_betaflight", "Real Betaflight logs (nominal only): false alarms"),
-        ("sitl", "ArduPilot SITL (200 Hz, ardupilot-quadx)"),
+        ("sitl", f"ArduPilot SITL (200 Hz, {SITL_LAYOUT})"),
     ):
         lines += _section(out, stem, title)
     figs = sorted(p.name for p in out.glob("*.png"))
@@ -246,15 +250,27 @@ def main() -> int:
     ap.add_argument("--nominal", type=int, default=12)
     ap.add_argument("--flyaway", type=int, default=4)
     ap.add_argument("--cal", type=int, default=10, help="calibration flights per scenario")
+    ap.add_argument(
+        "--only-sitl",
+        action="store_true",
+        help="re-run part 3 only (about a minute); the other parts' commands are kept from "
+        "OUT/commands.txt and their tables from OUT",
+    )
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     args.data.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    profiles = simulator_part(args.data, args.out, args)
-    real_part(args.data, args.out, profiles, args.jobs)
-    sitl_part(args.data, args.out, args.jobs)
-    (args.out / "commands.txt").write_text("\n".join(COMMANDS) + "\n", encoding="utf-8")
-    write_readme(args.out, COMMANDS)
+    commands = COMMANDS
+    if args.only_sitl:
+        sitl_part(args.data, args.out, args.jobs)
+        old = (args.out / "commands.txt").read_text(encoding="utf-8").splitlines()
+        commands = [c for c in old if c and "sitl" not in c] + COMMANDS
+    else:
+        profiles = simulator_part(args.data, args.out, args)
+        real_part(args.data, args.out, profiles, args.jobs)
+        sitl_part(args.data, args.out, args.jobs)
+    (args.out / "commands.txt").write_text("\n".join(commands) + "\n", encoding="utf-8")
+    write_readme(args.out, commands)
     print(f"done in {time.perf_counter() - t0:.0f} s; commands in {args.out / 'commands.txt'}")
     return 0
 
