@@ -73,6 +73,8 @@ def _run(
         "degraded": len(degraded),
         "degraded_reasons": sorted({str(r) for r in degraded}),
         "max_tilt_deg": f.gcs.max_tilt_deg(f.marks["airborne"]),
+        "bad_data_share": f.events[-1]["counters"]["bad_data"]
+        / max(1, f.events[-1]["counters"]["messages"]),
         "wall_s": time.monotonic() - t0,
     }
 

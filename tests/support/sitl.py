@@ -690,7 +690,7 @@ SITL_NOMINAL_TLOG = _SHARED / "data" / "sitl" / "ardupilot-copter-4.7dev-sitl-no
 #: Activity gate of that profile: ArduCopter never commands less than MOT_SPIN_MIN (default
 #: 0.15) in flight, which SITL reports as 0.15 x SIM_VIB_MOT_MAX 250 x 60 rpm; below it the
 #: copter is on the ground spooling down. (With the gate off, idle 0, one touchdown in three
-#: was monitored and warned: forecast then LOC 2 s after "SIM Hit ground".)
+#: was monitored and warned: forecast then LOC at rpm < 250, still armed, 0.5 s before disarm.)
 SITL_IDLE_RPM = 0.15 * 250 * 60
 
 
