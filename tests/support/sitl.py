@@ -133,17 +133,22 @@ def _locked(names: list[str], timeout: float = 600.0) -> Iterator[str]:
 
 
 def _kill_group(proc: subprocess.Popen[bytes], extra_pid: int | None = None) -> None:
-    """SIGTERM, then SIGKILL, to the process group ``proc`` leads (and ``extra_pid``)."""
+    """SIGTERM, then SIGKILL, to the process group ``proc`` leads (it was started with
+    ``start_new_session``, so the group id is its pid) and to ``extra_pid`` (PX4, which
+    ``run.sh`` starts in that group and leaves running)."""
     for sig, wait in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
-        for pid in {proc.pid, extra_pid} - {None}:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(os.getpgid(pid), sig)  # type: ignore[arg-type]
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)
+        if extra_pid is not None:
             with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, sig)  # type: ignore[arg-type]
+                os.kill(extra_pid, sig)
         try:
             proc.wait(wait)
         except subprocess.TimeoutExpired:
             continue
+        deadline = time.monotonic() + wait
+        while extra_pid is not None and _alive(extra_pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
         if extra_pid is None or not _alive(extra_pid):
             return
 
