@@ -43,11 +43,16 @@ from cbefore.sources._dialect import DIALECT_NAME, load_dialect
 __all__ = [
     "ARDUPILOT_RECIPES",
     "PX4_RECIPES",
+    "Flight",
     "Gcs",
     "Sitl",
     "SitlError",
     "ardupilot",
     "ardupilot_binary",
+    "ardupilot_profile",
+    "finish_flight",
+    "fly_ardupilot",
+    "fly_px4",
     "px4",
     "px4_run_script",
 ]
@@ -128,17 +133,22 @@ def _locked(names: list[str], timeout: float = 600.0) -> Iterator[str]:
 
 
 def _kill_group(proc: subprocess.Popen[bytes], extra_pid: int | None = None) -> None:
-    """SIGTERM, then SIGKILL, to the process group ``proc`` leads (and ``extra_pid``)."""
+    """SIGTERM, then SIGKILL, to the process group ``proc`` leads (it was started with
+    ``start_new_session``, so the group id is its pid) and to ``extra_pid`` (PX4, which
+    ``run.sh`` starts in that group and leaves running)."""
     for sig, wait in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
-        for pid in {proc.pid, extra_pid} - {None}:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(os.getpgid(pid), sig)  # type: ignore[arg-type]
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)
+        if extra_pid is not None:
             with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, sig)  # type: ignore[arg-type]
+                os.kill(extra_pid, sig)
         try:
             proc.wait(wait)
         except subprocess.TimeoutExpired:
             continue
+        deadline = time.monotonic() + wait
+        while extra_pid is not None and _alive(extra_pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
         if extra_pid is None or not _alive(extra_pid):
             return
 
@@ -175,6 +185,9 @@ class Gcs:
     params: dict[str, float] = field(default_factory=dict)
     acks: list[tuple[int, int]] = field(default_factory=list)
     esc_rpm: list[tuple[float | None, tuple[float, ...]]] = field(default_factory=list)
+    #: STATUSTEXT of other components of the vehicle's system, stamped with the sender clock
+    #: of the last ATTITUDE heard before it (a late stamp: lead times from it are lower bounds)
+    forwarded_texts: list[tuple[float | None, int, str]] = field(default_factory=list)
     on_message: Callable[[Any], None] | None = None
     _hb_sent: float = 0.0
 
@@ -184,6 +197,8 @@ class Gcs:
         if t == "BAD_DATA" or msg.get_srcSystem() != self.target_system:
             return
         if msg.get_srcComponent() != self.target_component:
+            if t == "STATUSTEXT":  # e.g. the daemon's (component 191), forwarded by ArduPilot
+                self.forwarded_texts.append((self.tb, int(msg.severity), str(msg.text)))
             if self.on_message is not None:
                 self.on_message(msg)
             return
@@ -382,15 +397,20 @@ class Sitl:
     instance: int | None = None
     speedup: float = 1.0
     pid: int | None = None  # PX4: the px4 process run.sh started
-
-    def logs(self, suffix: str) -> list[Path]:
-        """The onboard logs this run wrote (``.bin`` DataFlash, ``.ulg`` ULog), oldest first."""
-        found = [p for p in self.folder.rglob("*") if p.suffix.lower() == suffix.lower()]
-        return sorted((p for p in found if p.name != "eeprom.bin"), key=lambda p: p.stat().st_mtime)
+    _restart: Callable[[], tuple[subprocess.Popen[bytes], Gcs]] | None = None
 
     def stop(self) -> None:
+        """Closes the ground station and kills the autopilot's process group."""
         self.gcs.close()
         _kill_group(self.proc, self.pid)
+
+    def restart(self) -> None:
+        """Kills the autopilot and starts it again in the same folder and instance (an
+        autopilot reboot as the daemon's link sees it); a new ground station connects."""
+        if self._restart is None:
+            raise NotImplementedError(f"restart of {self.kind}")
+        self.stop()
+        self.proc, self.gcs = self._restart()
 
 
 def _fresh_folder(base: Path | None, name: str) -> Path:
@@ -403,6 +423,33 @@ def _fresh_folder(base: Path | None, name: str) -> Path:
     return folder
 
 
+def _start_arducopter(
+    run: Path, inst: int, speedup: float, wipe: bool, esc_hz: float, vib_mot_max: float
+) -> tuple[subprocess.Popen[bytes], Gcs]:
+    out = run / "arducopter.out"
+    cmd = [
+        str(ardupilot_binary()), "--model", "quad", "--speedup", f"{speedup:g}",
+        "--defaults", str(SITL_DIR / "copter.parm"), f"-I{inst}", *(["-w"] if wipe else []),
+    ]  # fmt: skip
+    with out.open("ab") as fout:
+        proc = subprocess.Popen(
+            cmd, cwd=run, stdout=fout, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+    try:
+        # serial0 first: SITL waits for it before it opens serial1 (the daemon's)
+        gcs = _connect(f"tcp:127.0.0.1:{5760 + 10 * inst}", 60.0, proc, out)
+        gcs.set_message_interval(30, esc_hz)  # ATTITUDE
+        gcs.set_message_interval(11030, esc_hz)  # ESC_TELEMETRY_1_TO_4
+        gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT
+        gcs.set_param("SIM_VIB_MOT_MAX", vib_mot_max)
+        gcs.fly_for(0.1)  # the sender clock is running
+    except BaseException:
+        _kill_group(proc)
+        raise
+    return proc, gcs
+
+
 @contextlib.contextmanager
 def ardupilot(
     folder: Path | None = None,
@@ -413,39 +460,22 @@ def ardupilot(
     instance: int | None = None,
 ) -> Iterator[Sitl]:
     """ArduCopter SITL (``--model quad``, the copter defaults) in ``folder``/ardupilot-I<n>,
-    started fresh (``-w``), with ``SIM_VIB_MOT_MAX`` set (rotor speed in ESC telemetry) and the
-    ground station's ATTITUDE and ESC telemetry at ``esc_hz`` on serial0."""
-    binary = ardupilot_binary()
-    _require(binary, "ArduCopter SITL")
+    started fresh (``-w``), with ``SIM_VIB_MOT_MAX`` set (rotor speed in ESC telemetry; 0
+    makes every rpm 0) and the ground station's ATTITUDE and ESC telemetry at ``esc_hz`` on
+    serial0. The daemon's link is serial1 (:attr:`Sitl.daemon_url`)."""
+    _require(ardupilot_binary(), "ArduCopter SITL")
     names = [f"ardupilot-I{i}" for i in ((instance,) if instance is not None else INSTANCES)]
     with _locked(names) as name:
         inst = int(name.rsplit("I", 1)[1])
         run = _fresh_folder(folder, name)
-        out = run / "arducopter.out"
-        cmd = [
-            str(binary), "--model", "quad", "--speedup", f"{speedup:g}",
-            "--defaults", str(SITL_DIR / "copter.parm"), f"-I{inst}", "-w",
-        ]  # fmt: skip
-        with out.open("wb") as fout:
-            proc = subprocess.Popen(
-                cmd, cwd=run, stdout=fout, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True,
-            )  # fmt: skip
-        gcs: Gcs | None = None
-        sitl: Sitl | None = None
+        proc, gcs = _start_arducopter(run, inst, speedup, True, esc_hz, vib_mot_max)
+        url = f"tcp:127.0.0.1:{5762 + 10 * inst}"
+        sitl = Sitl("ardupilot", proc, run, url, gcs, inst, speedup)
+        sitl._restart = lambda: _start_arducopter(run, inst, speedup, False, esc_hz, vib_mot_max)
         try:
-            base = 5760 + 10 * inst
-            gcs = _connect(f"tcp:127.0.0.1:{base}", 60.0, proc, out)
-            sitl = Sitl("ardupilot", proc, run, f"tcp:127.0.0.1:{base + 2}", gcs, inst, speedup)
-            gcs.set_message_interval(30, esc_hz)  # ATTITUDE
-            gcs.set_message_interval(11030, esc_hz)  # ESC_TELEMETRY_1_TO_4
-            gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT
-            gcs.set_param("SIM_VIB_MOT_MAX", vib_mot_max)
             yield sitl
         finally:
-            if gcs is not None:
-                gcs.close()
-            _kill_group(proc)
+            sitl.stop()
 
 
 def ardupilot_takeoff(gcs: Gcs, alt: float = 10.0, wall_s: float = 180.0) -> None:
@@ -466,10 +496,13 @@ def land(gcs: Gcs, sender_s: float = 60.0) -> None:
 
 
 @contextlib.contextmanager
-def px4(folder: Path | None = None, *, speed_factor: float = 1.0) -> Iterator[Sitl]:
+def px4(
+    folder: Path | None = None, *, speed_factor: float = 1.0, esc_hz: float = 100.0
+) -> Iterator[Sitl]:
     """PX4 SITL (SIH quadrotor) started by ``run.sh`` in a fresh folder; the ground station on
     UDP 14550, the daemon's onboard link ``udpin:127.0.0.1:14540`` (fixed ports: one at a time).
-    ``speed_factor`` is PX4's ``PX4_SIM_SPEED_FACTOR``."""
+    ``speed_factor`` is PX4's ``PX4_SIM_SPEED_FACTOR``; the ground station gets ATTITUDE at
+    50 Hz and ESC_STATUS at ``esc_hz``."""
     script = px4_run_script()
     _require(script, "PX4 SITL")
     with _locked(["px4"]):
@@ -487,9 +520,14 @@ def px4(folder: Path | None = None, *, speed_factor: float = 1.0) -> Iterator[Si
             first = proc.stdout.readline().decode().strip()
             pid = int(first) if first.isdigit() else None
             proc.wait(10)
+            proc.stdout.close()
             if pid is None:
                 raise SitlError(f"run.sh printed no PID: {first!r}")
             gcs = _connect("udpin:127.0.0.1:14550", 60.0, proc, run / "run" / "px4.out")
+            gcs.set_message_interval(30, 50)  # ATTITUDE (the sender clock, LOC)
+            gcs.set_message_interval(33, 10)  # GLOBAL_POSITION_INT (altitude)
+            gcs.set_message_interval(291, esc_hz)  # ESC_STATUS
+            gcs.fly_for(0.1)
             yield Sitl("px4", proc, run, "udpin:127.0.0.1:14540", gcs, None, speed_factor, pid)
         finally:
             if gcs is not None:
@@ -538,3 +576,140 @@ def px4_takeoff(gcs: Gcs, alt: float = 2.0, wall_s: float = 120.0) -> None:
     gcs.fly_for(30.0, lambda: gcs.alt is not None and gcs.alt > alt)
     if gcs.alt is None or gcs.alt < alt:
         raise SitlError(f"PX4 take-off reached only {gcs.alt} m")
+
+
+@dataclass
+class Flight:
+    """What one SITL flight with the daemon left behind, for the tests to check: the ground
+    station, the daemon's event log and stderr, sender-clock marks of the flight's phases, the
+    run folder (with the autopilot's onboard logs)."""
+
+    gcs: Gcs
+    events: list[dict[str, Any]]
+    stderr: str
+    marks: dict[str, float] = field(default_factory=dict)
+    folder: Path | None = None
+
+    def states(self) -> list[dict[str, Any]]:
+        return [e for e in self.events if e["event"] == "state"]
+
+    def warnings_before(self, t: float) -> list[dict[str, Any]]:
+        """The daemon's forecast and LOC states before sender time ``t``."""
+        return [
+            e
+            for e in self.states()
+            if e["state"] in ("forecast", "loc") and (e["t"] is None or e["t"] < t)
+        ]
+
+    def daemon_texts(self, max_severity: int = 4) -> list[tuple[float | None, int, str]]:
+        """The daemon's STATUSTEXT as the ground station heard it (forwarded by the
+        autopilot), of ``max_severity`` (MAV_SEVERITY, default WARNING) or worse."""
+        return [x for x in self.gcs.forwarded_texts if x[1] <= max_severity and "cbefore" in x[2]]
+
+    def logs(self, suffix: str) -> list[Path]:
+        """The onboard logs of the flight (``.bin``, ``.ulg``), oldest first."""
+        if self.folder is None:
+            return []
+        found = [p for p in self.folder.rglob("*") if p.suffix.lower() == suffix.lower()]
+        return sorted((p for p in found if p.name != "eeprom.bin"), key=lambda p: p.stat().st_mtime)
+
+
+def finish_flight(daemon: Any, s: Sitl, marks: dict[str, float]) -> Flight:
+    """Stops ``daemon`` (a :class:`support.harness.Daemon`) with SIGTERM, checks it exited 0
+    and its event log is intact, and records the flight."""
+    from .harness import read_event_log
+
+    code = daemon.stop(signal.SIGTERM)
+    assert code == 0, daemon.stderr()[-2000:]
+    return Flight(s.gcs, read_event_log(daemon), daemon.stderr(), marks, s.folder)
+
+
+# --- the flights the tests and benches/sitl_live.py fly ----------------------------------------
+
+#: Position steps (north, east) in m of :func:`fly_ardupilot`, 6 s each.
+MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]
+#: Steps that excite the copter after a gain change, 4 s each, until LOC.
+EXCITE = [(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)]
+
+
+def fly_ardupilot(
+    gcs: Gcs, recipe: str, alt: float = 10.0, hover_s: float = 6.0
+) -> dict[str, float]:
+    """GUIDED take-off to ``alt``, hover, :data:`MOVES`; then for ``none`` a landing until
+    disarmed, else the gain change of ``ARDUPILOT_RECIPES[recipe]`` and :data:`EXCITE` steps
+    until LOC. Returns the sender-clock marks: start, airborne, moved, then landed or change
+    (set just before the first PARAM_SET), and end."""
+    marks = {"start": gcs.tb or 0.0}
+    ardupilot_takeoff(gcs, alt)
+    marks["airborne"] = gcs.tb or math.nan
+    gcs.fly_for(hover_s)
+    for n, e in MOVES:
+        gcs.goto_local(n, e, alt)
+        gcs.fly_for(6.0)
+    marks["moved"] = gcs.tb or math.nan
+    if recipe == "none":
+        land(gcs)
+        marks["landed"] = gcs.tb or math.nan
+        gcs.fly_for(2.0)
+    else:
+        gcs.fly_for(3.0)
+        marks["change"] = gcs.tb or math.nan
+        for name, value in ARDUPILOT_RECIPES[recipe]:
+            gcs.set_param(name, value)
+        for step in [*EXCITE, None]:
+            if gcs.fly_for(4.0, lambda: gcs.loc_time(marks["change"]) is not None) or not step:
+                break
+            gcs.goto_local(*step, alt)
+        gcs.fly_for(1.0)
+    marks["end"] = gcs.tb or math.nan
+    return marks
+
+
+def fly_px4(gcs: Gcs, recipe: str, hover_s: float = 8.0) -> dict[str, float]:
+    """PX4 take-off, hover; then for ``none`` a landing until disarmed, else the change of
+    ``PX4_RECIPES[recipe]`` and up to 8 s waiting for LOC. Marks: start, airborne, hovered
+    (= change, just before the first PARAM_SET), landed, end."""
+    marks = {"start": gcs.tb or 0.0}
+    px4_takeoff(gcs, 2.0)
+    marks["airborne"] = gcs.tb or math.nan
+    gcs.fly_for(hover_s)
+    marks["hovered"] = gcs.tb or math.nan
+    if recipe == "none":
+        land(gcs)
+        marks["landed"] = gcs.tb or math.nan
+    else:
+        marks["change"] = marks["hovered"]
+        for name, value in PX4_RECIPES[recipe]:
+            gcs.set_param(name, value)
+        gcs.fly_for(8.0, lambda: gcs.loc_time(marks["hovered"]) is not None)
+    gcs.fly_for(3.0)
+    marks["end"] = gcs.tb or math.nan
+    return marks
+
+
+# --- the daemon's profile for ArduCopter SITL --------------------------------------------------
+
+#: The calibration flight: a nominal aggressive SITL flight in ../shared/data (fly.py, not
+#: flown by the tests).
+SITL_NOMINAL_TLOG = _SHARED / "data" / "sitl" / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"  # fmt: skip
+#: Activity gate of that profile: ArduCopter never commands less than MOT_SPIN_MIN (default
+#: 0.15) in flight, which SITL reports as 0.15 x SIM_VIB_MOT_MAX 250 x 60 rpm; below it the
+#: copter is on the ground spooling down. (With the gate off, idle 0, one touchdown in three
+#: was monitored and warned: forecast then LOC at rpm < 250, still armed, 0.5 s before disarm.)
+SITL_IDLE_RPM = 0.15 * 250 * 60
+
+
+def ardupilot_profile(out: Path) -> Path:
+    """Calibrates the 200 Hz {u_p, u_q} profile (preset cinego's method, Quad-Plus layout,
+    :data:`SITL_IDLE_RPM` gate) on :data:`SITL_NOMINAL_TLOG` into ``out``; skips the test when
+    the flight is absent."""
+    if not SITL_NOMINAL_TLOG.is_file():
+        pytest.skip(f"calibration flight {SITL_NOMINAL_TLOG} absent")
+    from cbefore.cli import main
+
+    argv = ["calibrate", str(SITL_NOMINAL_TLOG), "--preset", "cinego"]
+    argv += ["--layout", "ardupilot-quadplus", "--rate", "200", "--signals", "u_p,u_q"]
+    argv += ["--idle-rpm", f"{SITL_IDLE_RPM:g}", "-o", str(out)]
+    if main(argv) != 0:
+        raise SitlError(f"calibration on {SITL_NOMINAL_TLOG} failed")
+    return out
