@@ -115,7 +115,7 @@ def test_calibrate_cli_names_its_own_rate_option(tmp_path):
     """200 Hz ArduPilot telemetry with the 500 Hz preset: refused (exit 4) with calibrate's
     own ``--rate`` as the remedy; with it, the profile is written."""
     base = [sys.executable, "-m", "cbefore", "calibrate", str(SITL_200HZ), "--preset", "cinego"]
-    base += ["--layout", "ardupilot-quadx", "-o", str(tmp_path / "p.json")]
+    base += ["--layout", "ardupilot-quadplus", "-o", str(tmp_path / "p.json")]
     r = subprocess.run(base, capture_output=True, text=True, timeout=300)
     assert r.returncode == 4, r.stderr
     assert "too slow" in r.stderr and "`--rate 200` calibrates" in r.stderr

@@ -118,11 +118,15 @@ def test_calibrate_and_evaluate_at_2khz(capsys: pytest.CaptureFixture[str], tmp_
     assert flight["label_source"] == "attitude (estimated)"
 
 
-@pytest.mark.parametrize(("path", "rate"), [(SHARED_BIN, 100), (SITL_BIN_50HZ, 50)])
+# The shared SITL flights are Quad-Plus (`--model quad`); the test file made here is a Quad-X.
+@pytest.mark.parametrize(
+    ("path", "rate", "layout"),
+    [(SHARED_BIN, 100, "ardupilot-quadplus"), (SITL_BIN_50HZ, 50, "ardupilot-quadx")],
+)
 def test_replay_dataflash_names_the_ardupilot_rate_parameters(
-    capsys: pytest.CaptureFixture[str], path: Path, rate: int
+    capsys: pytest.CaptureFixture[str], path: Path, rate: int, layout: str
 ) -> None:
-    args = ["replay", str(need(path)), "--preset", "cinego", "--layout", "ardupilot-quadx"]
+    args = ["replay", str(need(path)), "--preset", "cinego", "--layout", layout]
     code, _, err = run(capsys, *args)
     assert code == cli.EXIT_TOO_SLOW
     assert f"`--rate {rate}`" in err

@@ -91,7 +91,7 @@ def test_betaflight_human_summary(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_ardupilot_crash_at_200hz(capsys: pytest.CaptureFixture[str]) -> None:
     argv = [str(need(CRASH)), "--preset", "cinego", "--rate", "200"]
-    code, out, err = run_replay([*argv, "--layout", "ardupilot-quadx", "--json"], capsys)
+    code, out, err = run_replay([*argv, "--layout", "ardupilot-quadplus", "--json"], capsys)
     assert code == 0, err
     s = json.loads(out)["logs"][0]
     assert s["profile_rate_hz"] == 200.0
@@ -105,7 +105,7 @@ def test_ardupilot_crash_at_200hz(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_ardupilot_at_preset_rate_is_too_slow(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run_replay(
-        [str(need(NOMINAL)), "--preset", "cinego", "--layout", "ardupilot-quadx"], capsys
+        [str(need(NOMINAL)), "--preset", "cinego", "--layout", "ardupilot-quadplus"], capsys
     )
     assert code == 4
     assert "too slow" in err and "--rate 200" in err
