@@ -17,12 +17,20 @@ use crate::reference::{Reference, W1Table};
 use crate::ring::Ring;
 
 /// Which sorted positions a [`SortedWindow::push`] changed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum WindowChange {
     /// The sorted values are unchanged (a non-finite value replaced a non-finite one).
     Unchanged,
-    /// Same length; positions `lo..=hi` hold new values (ranks outside kept theirs).
-    Range(usize, usize),
+    /// Same length: the value `evicted`, at rank `from` before, left; the new value is at rank
+    /// `to`; the values between moved by one rank (ranks outside kept theirs).
+    Shifted {
+        /// The value that left the window.
+        evicted: f64,
+        /// Its rank before the push.
+        from: usize,
+        /// The new value's rank.
+        to: usize,
+    },
     /// The number of finite values changed: every rank may have moved.
     Resized,
 }
@@ -69,28 +77,34 @@ impl SortedWindow {
         let stored = if v.is_finite() { v } else { f64::NAN };
         let evicted = self.ring.push(stored);
         let old_idx = match evicted {
-            Some(old) if old.is_finite() => {
-                self.sorted.binary_search_by(|p| p.total_cmp(&old)).ok()
-            }
+            Some(old) if old.is_finite() => self
+                .sorted
+                .binary_search_by(|p| p.total_cmp(&old))
+                .ok()
+                .map(|i| (i, old)),
             _ => None,
         };
         match (old_idx, stored.is_finite()) {
-            (Some(i), true) => {
+            (Some((i, old)), true) => {
                 // Replace in place: shift only the values between the two positions.
                 let pos = self
                     .sorted
                     .partition_point(|p| p.total_cmp(&stored).is_lt());
-                if pos > i {
+                let to = if pos > i {
                     self.sorted.copy_within(i + 1..pos, i);
-                    self.sorted[pos - 1] = stored;
-                    WindowChange::Range(i, pos - 1)
+                    pos - 1
                 } else {
                     self.sorted.copy_within(pos..i, pos + 1);
-                    self.sorted[pos] = stored;
-                    WindowChange::Range(pos, i)
+                    pos
+                };
+                self.sorted[to] = stored;
+                WindowChange::Shifted {
+                    evicted: old,
+                    from: i,
+                    to,
                 }
             }
-            (Some(i), false) => {
+            (Some((i, _)), false) => {
                 self.sorted.remove(i);
                 WindowChange::Resized
             }
@@ -175,19 +189,21 @@ pub fn posterior(prior: f64, w_loc: f64, w_nominal: f64) -> DetectorOutput {
 
 /// Bayesian detector for one (signal, window size) pair.
 ///
-/// When the window is full of finite values it keeps each rank's share of both W1 sums; a new
-/// sample then re-evaluates only the ranks between the evicted and the inserted value's
-/// positions (the others kept their value and rank), about a third of the window on average,
-/// and re-sums the costs in the same order as a full evaluation: bit-identical results.
+/// When the window is full of finite values inside the fixed-point range it keeps both W1
+/// sums as fixed-point integers ([`W1Table`]); a new sample then changes them by
+/// [`W1Table::shift_delta`]: the two end ranks plus one telescoping difference per block of
+/// moved ranks that stay on one side of their bands. Integer sums are exact, so the result
+/// has the bits of a full evaluation ([`W1Table::w1`]) of the same window.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BayesianDetector {
     window: SortedWindow,
     min_valid: usize,
     loc_table: W1Table,
     nominal_table: W1Table,
-    loc_cost: Vec<f64>,
-    nominal_cost: Vec<f64>,
-    costs_valid: bool,
+    /// `n W^L`, `n W^N` in fixed point, when `totals_valid`.
+    loc_total: i128,
+    nominal_total: i128,
+    totals_valid: bool,
 }
 
 impl BayesianDetector {
@@ -199,9 +215,9 @@ impl BayesianDetector {
             min_valid: min_valid.clamp(1, d.max(1)),
             loc_table: W1Table::new(loc, d),
             nominal_table: W1Table::new(nominal, d),
-            loc_cost: alloc::vec![0.0; d.max(1)],
-            nominal_cost: alloc::vec![0.0; d.max(1)],
-            costs_valid: false,
+            loc_total: 0,
+            nominal_total: 0,
+            totals_valid: false,
         }
     }
 
@@ -219,21 +235,24 @@ impl BayesianDetector {
     pub fn step(&mut self, e: f64, loc: &Reference, nominal: &Reference) -> Option<DetectorOutput> {
         let change = self.window.push(e);
         let sorted = self.window.sorted();
-        if sorted.len() == self.window_len() {
-            let (lo, hi) = match change {
-                WindowChange::Unchanged if self.costs_valid => (1, 0),
-                WindowChange::Range(lo, hi) if self.costs_valid => (lo, hi),
-                _ => (0, sorted.len() - 1),
-            };
-            if lo <= hi {
-                self.loc_table
-                    .fill_costs(loc, sorted, &mut self.loc_cost, lo, hi);
-                self.nominal_table
-                    .fill_costs(nominal, sorted, &mut self.nominal_cost, lo, hi);
-            }
-            self.costs_valid = true;
+        let fixed = self.loc_table.takes_fixed(sorted) && self.nominal_table.takes_fixed(sorted);
+        if !fixed {
+            self.totals_valid = false;
         } else {
-            self.costs_valid = false;
+            match change {
+                WindowChange::Shifted { evicted, from, to } if self.totals_valid => {
+                    self.loc_total += self.loc_table.shift_delta(loc, sorted, evicted, from, to);
+                    self.nominal_total += self
+                        .nominal_table
+                        .shift_delta(nominal, sorted, evicted, from, to);
+                }
+                WindowChange::Unchanged if self.totals_valid => {}
+                _ => {
+                    self.loc_total = self.loc_table.fixed_total(loc, sorted);
+                    self.nominal_total = self.nominal_table.fixed_total(nominal, sorted);
+                    self.totals_valid = true;
+                }
+            }
         }
         self.evaluate(loc, nominal)
     }
@@ -245,10 +264,10 @@ impl BayesianDetector {
             return None;
         }
         let prior = self.window.median_non_negative().clamp(0.0, 1.0);
-        let (w_loc, w_nominal) = if self.costs_valid && sorted.len() == self.window_len() {
+        let (w_loc, w_nominal) = if self.totals_valid {
             (
-                W1Table::sum_costs(&self.loc_cost),
-                W1Table::sum_costs(&self.nominal_cost),
+                self.loc_table.w1_of_total(self.loc_total),
+                self.nominal_table.w1_of_total(self.nominal_total),
             )
         } else {
             (
@@ -268,13 +287,13 @@ impl BayesianDetector {
             w.sorted.reserve_exact(cap - w.sorted.len());
         }
         self.window = w;
-        self.costs_valid = false;
+        self.totals_valid = false;
     }
 
     /// Forgets the window.
     pub fn reset(&mut self) {
         self.window.reset();
-        self.costs_valid = false;
+        self.totals_valid = false;
     }
 }
 
@@ -333,11 +352,17 @@ mod tests {
     proptest! {
         #[test]
         fn incremental_costs_equal_full_evaluation(
-            xs in proptest::collection::vec(prop_oneof![8 => -1.0f64..1.0, 1 => Just(f64::NAN), 1 => Just(0.95)], 1..400),
+            // Atoms of the empirical reference (ties with its quantiles) and a value beyond the
+            // fixed-point range (the float path, then back) among them.
+            xs in proptest::collection::vec(prop_oneof![
+                8 => -1.0f64..1.0, 1 => Just(f64::NAN), 1 => Just(0.95), 1 => Just(0.2),
+                1 => Just(0.45), 1 => Just(-0.3), 1 => Just(0.9), 1 => Just(1.0)], 1..400),
             d in 1usize..40,
+            far in prop_oneof![3 => Just(0.5), 1 => Just(7.0e4)],
         ) {
             let loc = Reference::uniform(0.9, 1.0).unwrap();
-            let nom = Reference::empirical(&[-0.3, 0.1, 0.2, 0.4, 0.45, 0.8], None).unwrap();
+            let nom = Reference::empirical(&[-0.3, 0.1, 0.2, 0.2, 0.4, 0.45, 0.8], None).unwrap();
+            let xs: Vec<f64> = xs.iter().enumerate().map(|(i, &x)| if i % 97 == 5 { far } else { x }).collect();
             let mut det = BayesianDetector::new(d, 1, &loc, &nom);
             for &x in &xs {
                 let got = det.step(x, &loc, &nom);
@@ -368,7 +393,10 @@ mod tests {
         fn incremental_costs_equal_full_evaluation_in_long_windows(
             xs in proptest::collection::vec(prop_oneof![8 => -1.0f64..1.0, 1 => Just(0.95), 1 => 0.85f64..1.0], 130..700),
             d in 120usize..260,
+            drift in -0.002f64..0.002,
         ) {
+            // A slow drift makes the window cross the references' quantiles at varying ranks.
+            let xs: Vec<f64> = xs.iter().enumerate().map(|(i, &x)| 0.5 * x + 0.2 + drift * i as f64).collect();
             let loc = Reference::uniform(0.9, 1.0).unwrap();
             let nom = Reference::normal(0.35, 0.25).unwrap();
             let mut det = BayesianDetector::new(d, 1, &loc, &nom);
@@ -383,6 +411,31 @@ mod tests {
                 }
             }
             prop_assert_eq!(compared, xs.len().saturating_sub(d - 1));
+        }
+    }
+
+    proptest! {
+        /// Quantised values equal to the atoms of an empirical reference with repeated atoms:
+        /// values tie with runs of equal quantiles, where a rank is "below" its band by the
+        /// first comparison although it also equals the band's top.
+        #[test]
+        fn incremental_costs_equal_full_evaluation_on_ties(
+            xs in proptest::collection::vec(0usize..6, 1..300),
+            d in 6usize..40,
+        ) {
+            let atoms = [0.1, 0.2, 0.2, 0.2, 0.5];
+            let values = [0.1, 0.2, 0.5, 0.3, 0.2, 0.2];
+            let loc = Reference::empirical(&[0.5, 0.5, 0.9], None).unwrap();
+            let nom = Reference::empirical(&atoms, None).unwrap();
+            let mut det = BayesianDetector::new(d, 1, &loc, &nom);
+            let (tl, tn) = (W1Table::new(&loc, d), W1Table::new(&nom, d));
+            for &k in &xs {
+                if let Some(o) = det.step(values[k], &loc, &nom) {
+                    let fresh = det.window().sorted().to_vec();
+                    prop_assert_eq!(o.w_loc.to_bits(), tl.w1(&loc, &fresh).to_bits());
+                    prop_assert_eq!(o.w_nominal.to_bits(), tn.w1(&nom, &fresh).to_bits());
+                }
+            }
         }
     }
 

@@ -442,14 +442,43 @@ impl Reference {
     }
 }
 
+/// Binary digits after the point of the fixed-point W1 sums (one unit is 2^-44 ~ 5.7e-14).
+pub const W1_FIXED_BITS: i32 = 44;
+/// Largest magnitude of a window value (and of a reference's band mean) the fixed-point W1
+/// takes: 2^16, so each term stays below 2^61 in an `i64`. Beyond it, the float path.
+pub const W1_FIXED_LIMIT: f64 = 65_536.0;
+const FIX_SCALE: f64 = (1u64 << W1_FIXED_BITS) as f64;
+
+/// `x` in units of 2^-44, truncated toward zero (`|x| <= W1_FIXED_LIMIT`).
+#[inline(always)]
+fn fix(x: f64) -> i64 {
+    (x * FIX_SCALE) as i64
+}
+
 /// `Q(j/n)`, `I(j/n)` and the rank masses `I((j+1)/n) - I(j/n)` of one reference for a fixed
-/// window length `n`: makes [`Reference::w1_to_sorted`] a table walk for windows of exactly `n`
-/// values.
+/// window length `n`, and the masses times `n` in fixed point: makes the W1 of a window of
+/// exactly `n` values a sum of integers.
+///
+/// **Fixed point.** With every value and reference band mean inside `+-W1_FIXED_LIMIT`, the
+/// table sums `n` times each rank's cost as an integer in units of 2^-44: a rank whose value
+/// `x` lies below its band costs `dn_j - fix(x)`, above it `fix(x) - dn_j` (`dn_j = fix(n
+/// mass_j)`), inside it the float closed form times `n`, truncated. Integer sums do not depend
+/// on their order, so a detector can update the sum by the changed ranks only and still get the
+/// bits of a full evaluation; and runs of ranks that stay below (or above) their bands when
+/// they move by one rank change the sum by a telescoping difference of two `dn`, whatever
+/// their values ([`W1Table::shift_delta`]). The price is the truncation: each rank's term
+/// is off by less than 2 units (its value and its `dn` truncated), so the W1 is within
+/// `2^-43 ~ 1.1e-13` (plus two roundings of the final division) of the same sum in exact
+/// arithmetic; the float path (`w1_float`) is within its own rounding of it
+/// (test `fixed_point_w1_is_within_its_bound_of_the_float_path`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct W1Table {
     q: Vec<f64>,
     i: Vec<f64>,
     mass: Vec<f64>,
+    dn: Vec<i64>,
+    /// Every band mean is inside the fixed-point range (else only the float path is used).
+    fixed: bool,
 }
 
 impl W1Table {
@@ -481,59 +510,22 @@ impl W1Table {
         )
     }
 
-    /// Cost of rank `j` (0-based) holding `x` in a full window: its term of the W1 sum.
-    #[inline]
-    pub fn rank_cost(&self, reference: &Reference, j: usize, x: f64) -> f64 {
-        let nf = self.len() as f64;
-        self.cost(reference, j, x, 1.0 / nf, nf)
-    }
-
-    /// Writes the cost of every rank in `lo..=hi` of `sorted` (a full window) into `costs`.
-    pub fn fill_costs(
-        &self,
-        reference: &Reference,
-        sorted: &[f64],
-        costs: &mut [f64],
-        lo: usize,
-        hi: usize,
-    ) {
-        let n = self.len().min(sorted.len()).min(costs.len());
-        if lo > hi || hi >= n {
-            return;
-        }
-        let nf = self.len() as f64;
-        let inv_n = 1.0 / nf;
-        let bands = self.q[lo..=hi + 1].windows(2);
-        let items = costs[lo..=hi]
-            .iter_mut()
-            .zip(&sorted[lo..=hi])
-            .zip(&self.mass[lo..=hi]);
-        for (k, (((c, &x), &mass), band)) in items.zip(bands).enumerate() {
-            *c = if x <= band[0] {
-                mass - x * inv_n
-            } else if x >= band[1] {
-                x * inv_n - mass
-            } else {
-                self.inside_cost(reference, lo + k, x, inv_n, nf)
-            };
+    /// `n` times the cost of rank `j` holding `x`, in fixed point.
+    #[inline(always)]
+    fn fixed_cost(&self, reference: &Reference, j: usize, x: f64) -> i64 {
+        if x <= self.q[j] {
+            self.dn[j] - fix(x)
+        } else if x >= self.q[j + 1] {
+            fix(x) - self.dn[j]
+        } else {
+            self.fixed_inside_cost(reference, j, x)
         }
     }
 
-    /// The W1 from per-rank costs, summed exactly as [`W1Table::w1`] sums them (so both give
-    /// the same bits): four interleaved accumulators, then `(a0 + a1) + (a2 + a3)`.
-    pub fn sum_costs(costs: &[f64]) -> f64 {
-        let mut acc = [0.0f64; 4];
-        let mut chunks = costs.chunks_exact(4);
-        for c in &mut chunks {
-            acc[0] += c[0];
-            acc[1] += c[1];
-            acc[2] += c[2];
-            acc[3] += c[3];
-        }
-        for &c in chunks.remainder() {
-            acc[0] += c;
-        }
-        ((acc[0] + acc[1]) + (acc[2] + acc[3])).max(0.0)
+    #[inline(never)]
+    fn fixed_inside_cost(&self, reference: &Reference, j: usize, x: f64) -> i64 {
+        let nf = self.len() as f64;
+        fix(nf * self.inside_cost(reference, j, x, 1.0 / nf, nf))
     }
 
     /// Table for windows of `n >= 1` values.
@@ -544,8 +536,20 @@ impl W1Table {
         let i: Vec<f64> = (0..=n)
             .map(|j| reference.integrated_quantile(j as f64 / nf))
             .collect();
-        let mass = i.windows(2).map(|w| w[1] - w[0]).collect();
-        Self { q, i, mass }
+        let mass: Vec<f64> = i.windows(2).map(|w| w[1] - w[0]).collect();
+        let fixed = mass.iter().all(|m| (nf * m).abs() <= W1_FIXED_LIMIT);
+        let dn = if fixed {
+            mass.iter().map(|m| fix(nf * m)).collect()
+        } else {
+            Vec::new()
+        };
+        Self {
+            q,
+            i,
+            mass,
+            dn,
+            fixed,
+        }
     }
 
     /// Window length the table is for.
@@ -558,14 +562,125 @@ impl W1Table {
         self.mass.is_empty()
     }
 
-    /// Exact W1 between `sorted` and `reference` (the one the table was built from); falls back
-    /// to the table-free path when `sorted.len()` differs from the table's length.
+    /// True when the W1 of `sorted` is summed in fixed point: `sorted` has the table's length
+    /// and its values (its first and last) and the table's band means are inside
+    /// `+-W1_FIXED_LIMIT`.
+    #[inline]
+    pub fn takes_fixed(&self, sorted: &[f64]) -> bool {
+        match (sorted.first(), sorted.last()) {
+            (Some(&lo), Some(&hi)) => {
+                self.fixed
+                    && sorted.len() == self.len()
+                    && lo >= -W1_FIXED_LIMIT
+                    && hi <= W1_FIXED_LIMIT
+            }
+            _ => false,
+        }
+    }
+
+    /// `n W1` in fixed point, every rank summed (`takes_fixed(sorted)` must hold).
+    pub fn fixed_total(&self, reference: &Reference, sorted: &[f64]) -> i128 {
+        let mut acc = [0i128; 2];
+        let mut pairs = sorted.chunks_exact(2);
+        let mut j = 0;
+        for p in &mut pairs {
+            acc[0] += i128::from(self.fixed_cost(reference, j, p[0]));
+            acc[1] += i128::from(self.fixed_cost(reference, j + 1, p[1]));
+            j += 2;
+        }
+        for &x in pairs.remainder() {
+            acc[0] += i128::from(self.fixed_cost(reference, j, x));
+        }
+        acc[0] + acc[1]
+    }
+
+    /// The W1 of a fixed-point total `n W1` (negative totals, from truncation, give 0).
+    pub fn w1_of_total(&self, total: i128) -> f64 {
+        total.max(0) as f64 / FIX_SCALE / self.len() as f64
+    }
+
+    /// Change of the fixed-point total when one value left the full window `sorted` and
+    /// another came in: `evicted` was at rank `from` before, the new value is at rank `to` now,
+    /// and the values between moved by one rank (down when `to > from`).
     ///
-    /// Hot loop of the monitor: a rank whose value lies outside its reference quantile band
-    /// costs one multiply-add and a compare; four independent accumulators break the
-    /// floating-point add dependency chain (summation order is fixed, so results stay
-    /// deterministic).
+    /// Cost: the two end ranks, plus [`Self::moved_down`]/[`Self::moved_up`] over the moved
+    /// ranks, which bisect them into blocks that all stay below (or all above) their bands,
+    /// each an O(1) telescoping difference; only ranks next to a crossing of the window's
+    /// sorted values and the reference's quantiles are evaluated alone. A shift of `k` ranks
+    /// costs O(1) when it crosses nothing, O(c log k) with `c` crossings, and O(k) only when
+    /// every moved value sits next to its band.
+    pub fn shift_delta(
+        &self,
+        reference: &Reference,
+        sorted: &[f64],
+        evicted: f64,
+        from: usize,
+        to: usize,
+    ) -> i128 {
+        let ends = i128::from(self.fixed_cost(reference, to, sorted[to]))
+            - i128::from(self.fixed_cost(reference, from, evicted));
+        match to.cmp(&from) {
+            core::cmp::Ordering::Greater => ends + self.moved_down(reference, sorted, from, to - 1),
+            core::cmp::Ordering::Less => ends + self.moved_up(reference, sorted, to + 1, from),
+            core::cmp::Ordering::Equal => ends,
+        }
+    }
+
+    /// Sum over ranks `a..=c` (now holding values that were one rank higher) of
+    /// `cost_r(y_r) - cost_{r+1}(y_r)`.
+    fn moved_down(&self, reference: &Reference, y: &[f64], a: usize, c: usize) -> i128 {
+        if y[c] <= self.q[a] {
+            // Every y_r <= q_r: below its band at r and at r + 1; the costs' values cancel.
+            return i128::from(self.dn[a]) - i128::from(self.dn[c + 1]);
+        }
+        if y[a] > self.q[c + 1] && y[a] >= self.q[c + 2] {
+            // Every y_r above its band at r + 1 (so at r too).
+            return i128::from(self.dn[c + 1]) - i128::from(self.dn[a]);
+        }
+        if a == c {
+            return i128::from(self.fixed_cost(reference, a, y[a]))
+                - i128::from(self.fixed_cost(reference, a + 1, y[a]));
+        }
+        let mid = a + (c - a) / 2;
+        self.moved_down(reference, y, a, mid) + self.moved_down(reference, y, mid + 1, c)
+    }
+
+    /// Sum over ranks `a..=c` (now holding values that were one rank lower) of
+    /// `cost_r(y_r) - cost_{r-1}(y_r)`.
+    fn moved_up(&self, reference: &Reference, y: &[f64], a: usize, c: usize) -> i128 {
+        if y[c] <= self.q[a - 1] {
+            // Every y_r <= q_{r-1}: below its band at r - 1 and at r.
+            return i128::from(self.dn[c]) - i128::from(self.dn[a - 1]);
+        }
+        if y[a] > self.q[c] && y[a] >= self.q[c + 1] {
+            // Every y_r above its band at r (so at r - 1 too).
+            return i128::from(self.dn[a - 1]) - i128::from(self.dn[c]);
+        }
+        if a == c {
+            return i128::from(self.fixed_cost(reference, a, y[a]))
+                - i128::from(self.fixed_cost(reference, a - 1, y[a]));
+        }
+        let mid = a + (c - a) / 2;
+        self.moved_up(reference, y, a, mid) + self.moved_up(reference, y, mid + 1, c)
+    }
+
+    /// Exact W1 between `sorted` and `reference` (the one the table was built from): in fixed
+    /// point when [`Self::takes_fixed`], else [`Self::w1_float`].
     pub fn w1(&self, reference: &Reference, sorted: &[f64]) -> f64 {
+        if self.takes_fixed(sorted) {
+            self.w1_of_total(self.fixed_total(reference, sorted))
+        } else {
+            self.w1_float(reference, sorted)
+        }
+    }
+
+    /// The W1 summed in floating point; falls back to the table-free path when `sorted.len()`
+    /// differs from the table's length.
+    ///
+    /// A rank whose value lies outside its reference quantile band costs one multiply-add and
+    /// a compare; four independent accumulators break the floating-point add dependency chain
+    /// (summation order is fixed, so results stay deterministic).
+    pub fn w1_float(&self, reference: &Reference, sorted: &[f64]) -> f64 {
         let n = sorted.len();
         if n != self.len() {
             return reference.w1_to_sorted(sorted);
@@ -718,6 +833,49 @@ mod tests {
             let got = r.w1_to_sorted(&sorted(a));
             prop_assert!((got - want).abs() < 1e-5);
         }
+    }
+
+    proptest! {
+        /// The fixed-point W1 (the detectors' path) against the float sum of the same ranks:
+        /// within the documented bound (2^-43 from truncation; the float sum's own rounding,
+        /// ~n ulp of the largest term, on top), and against scipy's semantics (the merge of
+        /// two samples) for empirical references.
+        #[test]
+        fn fixed_point_w1_is_within_its_bound_of_the_float_path(
+            a in proptest::collection::vec(prop_oneof![4 => -1.0f64..1.0, 1 => -300.0f64..300.0], 1..300),
+            b in proptest::collection::vec(-1.0f64..1.0, 1..200),
+            kind in 0usize..3,
+        ) {
+            let r = match kind {
+                0 => Reference::empirical(&b, None).unwrap(),
+                1 => Reference::normal(0.3, 0.4).unwrap(),
+                _ => Reference::uniform(0.9, 1.0).unwrap(),
+            };
+            let sa = sorted(a.clone());
+            let table = W1Table::new(&r, sa.len());
+            prop_assert!(table.takes_fixed(&sa));
+            let fixed = table.w1(&r, &sa);
+            let float = table.w1_float(&r, &sa);
+            let scale = sa.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let bound = 2.0f64.powi(-43) + 4.0 * f64::EPSILON * (fixed + scale);
+            prop_assert!((fixed - float).abs() <= bound, "{} vs {}", fixed, float);
+            if kind == 0 {
+                prop_assert!((fixed - wasserstein_1d(&a, &b)).abs() <= bound + 1e-12 * scale);
+            }
+        }
+    }
+
+    #[test]
+    fn values_beyond_the_fixed_range_take_the_float_path() {
+        let r = Reference::uniform(0.9, 1.0).unwrap();
+        let w = [0.1, 0.5, W1_FIXED_LIMIT * 2.0];
+        let table = W1Table::new(&r, w.len());
+        assert!(!table.takes_fixed(&w));
+        assert_eq!(table.w1(&r, &w).to_bits(), table.w1_float(&r, &w).to_bits());
+        assert!((table.w1(&r, &w) - r.w1_to_sorted(&w)).abs() < 1e-9);
+        // A reference whose band means leave the range: float for every window.
+        let wide = Reference::normal(0.0, 1.0e6).unwrap();
+        assert!(!W1Table::new(&wide, 3).takes_fixed(&[0.1, 0.2, 0.3]));
     }
 
     #[test]
