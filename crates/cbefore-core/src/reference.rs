@@ -429,16 +429,22 @@ impl Reference {
         } else if x >= q1 {
             x / nf - mass
         } else {
-            let (g, ig) = self.cdf_and_integral(x);
-            let g_c = g.clamp(u0, u1);
-            // Clamping G keeps I(G) consistent only when G was inside; recompute then.
-            let ig = if g_c == g {
-                ig
-            } else {
-                self.integrated_quantile(g_c)
-            };
-            (x * (2.0 * g_c - u0 - u1) + i0 + i1 - 2.0 * ig).max(0.0)
+            self.inside_rank_cost(x, u0, u1, i0, i1, self.cdf_and_integral(x))
         }
+    }
+
+    /// The cost of a rank whose value `x` lies inside its band, from `(F(x), I(F(x)))`.
+    #[inline]
+    fn inside_rank_cost(&self, x: f64, u0: f64, u1: f64, i0: f64, i1: f64, cdf: (f64, f64)) -> f64 {
+        let (g, ig) = cdf;
+        let g_c = g.clamp(u0, u1);
+        // Clamping G keeps I(G) consistent only when G was inside; recompute then.
+        let ig = if g_c == g {
+            ig
+        } else {
+            self.integrated_quantile(g_c)
+        };
+        (x * (2.0 * g_c - u0 - u1) + i0 + i1 - 2.0 * ig).max(0.0)
     }
 }
 
@@ -477,37 +483,43 @@ pub struct W1Table {
     i: Vec<f64>,
     mass: Vec<f64>,
     dn: Vec<i64>,
+    /// Empirical references: the number of atoms `<= q_j` for each `j` (else empty).
+    atoms_below: Vec<u32>,
     /// Every band mean is inside the fixed-point range (else only the float path is used).
     fixed: bool,
 }
 
 impl W1Table {
     #[inline(always)]
-    fn cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64, nf: f64) -> f64 {
+    fn cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64) -> f64 {
         let (q0, q1) = (self.q[j], self.q[j + 1]);
         if x <= q0 {
             self.mass[j] - x * inv_n
         } else if x >= q1 {
             x * inv_n - self.mass[j]
         } else {
-            self.inside_cost(reference, j, x, inv_n, nf)
+            self.inside_cost(reference, j, x, inv_n)
         }
     }
 
+    /// Cost of rank `j` whose value lies strictly inside its band (`q_j < x < q_{j+1}`).
     #[inline(never)]
-    fn inside_cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64, nf: f64) -> f64 {
-        let (q0, q1) = (self.q[j], self.q[j + 1]);
+    fn inside_cost(&self, reference: &Reference, j: usize, x: f64, inv_n: f64) -> f64 {
+        let cdf = match reference {
+            // The atoms <= x are those <= q_j and some of the few in (q_j, q_{j+1}): the same
+            // count as a search over all atoms, found among those few.
+            Reference::Empirical(e) if self.atoms_below.len() == self.q.len() => {
+                let (k0, k1) = (
+                    self.atoms_below[j] as usize,
+                    self.atoms_below[j + 1] as usize,
+                );
+                let k = k0 + e.sorted[k0..k1].partition_point(|&r| r <= x);
+                (k as f64 / e.m(), e.prefix[k] / e.m())
+            }
+            _ => reference.cdf_and_integral(x),
+        };
         let (i0, i1) = (self.i[j], self.i[j + 1]);
-        reference.rank_cost(
-            x,
-            j as f64 * inv_n,
-            (j + 1) as f64 * inv_n,
-            q0,
-            q1,
-            i0,
-            i1,
-            nf,
-        )
+        reference.inside_rank_cost(x, j as f64 * inv_n, (j + 1) as f64 * inv_n, i0, i1, cdf)
     }
 
     /// `n` times the cost of rank `j` holding `x`, in fixed point.
@@ -525,7 +537,7 @@ impl W1Table {
     #[inline(never)]
     fn fixed_inside_cost(&self, reference: &Reference, j: usize, x: f64) -> i64 {
         let nf = self.len() as f64;
-        fix(nf * self.inside_cost(reference, j, x, 1.0 / nf, nf))
+        fix(nf * self.inside_cost(reference, j, x, 1.0 / nf))
     }
 
     /// Table for windows of `n >= 1` values.
@@ -543,11 +555,19 @@ impl W1Table {
         } else {
             Vec::new()
         };
+        let atoms_below = match reference {
+            Reference::Empirical(e) if u32::try_from(e.sorted.len()).is_ok() => q
+                .iter()
+                .map(|&qj| e.sorted.partition_point(|&r| r <= qj) as u32)
+                .collect(),
+            _ => Vec::new(),
+        };
         Self {
             q,
             i,
             mass,
             dn,
+            atoms_below,
             fixed,
         }
     }
@@ -687,7 +707,7 @@ impl W1Table {
         }
         let nf = n as f64;
         let inv_n = 1.0 / nf;
-        let cost = |j: usize, x: f64| -> f64 { self.cost(reference, j, x, inv_n, nf) };
+        let cost = |j: usize, x: f64| -> f64 { self.cost(reference, j, x, inv_n) };
         let mut acc = [0.0f64; 4];
         let body = n & !3;
         let mut j = 0;
