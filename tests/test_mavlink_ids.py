@@ -1,7 +1,8 @@
-"""cbefore.mavlink_ids: values from the generated dialect, loaded on first use only.
+"""cbefore.mavlink_ids: values generated from the vendored MAVLink XML by cbefore-mavlink.
 
 The expected numbers are typed from MAVLink's common.xml / ardupilotmega.xml (the published
-message set), independently of the dialect module they are read from.
+message set), independently of the generator; every name is also checked against the module
+pymavlink's generator makes from the full XML (the dialect of the live link).
 """
 
 from __future__ import annotations
@@ -47,19 +48,41 @@ def test_unknown_name_is_an_attribute_error() -> None:
         _ = mav.MAV_NO_SUCH_THING  # type: ignore[attr-defined]
 
 
+def test_every_value_equals_pymavlinks_generated_dialect() -> None:
+    from cbefore.sources._dialect import load_dialect
+
+    dialect = load_dialect()
+    names = [n for n in mav.__annotations__ if n.isupper() and not n.startswith("_")]
+    plain = [n for n in names if n not in ("MULTIROTOR_MOTORS", "NON_VEHICLE_TYPES")]
+    plain.remove("ESC_TELEMETRY_FIRST_INDEX")
+    assert len(plain) > 20
+    for n in plain:
+        assert getattr(mav, n) == getattr(dialect, n), n
+    for enum in ("MAV_TYPE", "MAV_RESULT", "MAV_AUTOPILOT", "MAV_STATE", "MAV_SEVERITY"):
+        for value, entry in dialect.enums[enum].items():
+            if not entry.name.endswith("_ENUM_END"):
+                assert mav.enum_name(enum, value) == entry.name.removeprefix(f"{enum}_")
+    for m in (0, 30, 291, 11030, 11031, 11032):
+        assert mav.message_name(m) == dialect.mavlink_map[m].msgname
+
+
 def test_importing_changes_no_environment_and_loads_no_pymavlink() -> None:
-    """Importing the CLI, the readers, the simulator writers and the daemon sets no MAVLINK20
-    and imports no pymavlink; loading the dialect sets it, before mavutil is imported."""
+    """Importing the CLI, the readers, the simulator writers and the daemon and reading the
+    vocabulary set no MAVLINK20 and import no pymavlink; loading the dialect sets it, before
+    mavutil is imported."""
     code = """
 import os, sys
 os.environ.pop("MAVLINK20", None)
 import cbefore.cli, cbefore.mavlink_ids, cbefore.sources.mavlink, cbefore.sim.writers
 import cbefore.daemon, cbefore.daemon.runner
 cbefore.cli.build_parser()
+from cbefore import mavlink_ids as mav
+assert mav.MAV_CMD_SET_MESSAGE_INTERVAL == 511 and mav.MULTIROTOR_MOTORS[2] == 4
+assert mav.enum_name("MAV_TYPE", 2) == "QUADROTOR"
 assert "MAVLINK20" not in os.environ, "set at import"
 assert not [m for m in sys.modules if m.startswith("pymavlink")], "pymavlink imported"
-from cbefore import mavlink_ids as mav
-assert mav.MAV_CMD_SET_MESSAGE_INTERVAL == 511
+from cbefore.sources._dialect import load_dialect
+load_dialect()
 assert os.environ.get("MAVLINK20") == "1"
 from pymavlink import mavutil
 mavutil.set_dialect("cbefore")

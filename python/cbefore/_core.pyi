@@ -41,6 +41,7 @@ __all__ = [
     "__version__",
     "decode_tlog",
     "ews",
+    "mavlink_enums",
     "rolling_ac1",
     "rolling_ar2",
     "rolling_detrend",
@@ -362,6 +363,7 @@ class TlogDecoded:
 
 def decode_tlog(data: bytes, messages: list[str] | None = None) -> TlogDecoded: ...
 def tlog_messages() -> list[dict[str, Any]]: ...
+def mavlink_enums() -> dict[str, list[tuple[str, int]]]: ...
 
 _Vector: TypeAlias = tuple[float, _F64] | None
 

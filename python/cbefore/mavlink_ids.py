@@ -1,33 +1,34 @@
 """The MAVLink vocabulary cbefore uses (message ids, commands, enum values, vehicle rules),
-read from the generated dialect, so no number of common.xml is typed twice.
+generated from the MAVLink XML, so no number of common.xml is typed twice.
 
-Every value comes from cbefore's dialect module (:func:`cbefore.sources._dialect.load_dialect`,
-pymavlink's generator run on ``cbefore/dialects/cbefore.xml``), which is loaded on the first
-access of a name, not at import: loading it may run mavgen once and sets ``MAVLINK20``
-(:func:`cbefore.sources._dialect.use_mavlink2`), and importing this module must do neither.
-So import the module, not names from it (``from ... import NAME`` resolves the name, and loads
-the dialect, at import time)::
+Every value comes from the Rust crate ``cbefore-mavlink``, whose build script generates them
+from its vendored XML (``crates/cbefore-mavlink/xml``: the decoded messages' definitions and
+``enums.xml``, verbatim copies of the enums cbefore reads) and which the binding exposes as
+:func:`cbefore._core.tlog_messages` and :func:`cbefore._core.mavlink_enums`. Reading them loads
+no pymavlink: its generated dialect module (``sources/_dialect.py``) costs ~0.5 s of CPU and
+~95 MiB of memory, and only the live link and the pymavlink reference reader need it. Names
+resolve on first access (``__getattr__``); import the module::
 
     from cbefore import mavlink_ids as mav
 
     if int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL: ...
 
-The plain names are the dialect's own. The derived tables below are cbefore's rules written
-with the dialect's names: which MAV_TYPEs are multirotors (and their motor count), which are
+The plain names are MAVLink's own. The derived tables below are cbefore's rules written
+with those names: which MAV_TYPEs are multirotors (and their motor count), which are
 components rather than vehicles, where each ESC_TELEMETRY message's ESCs start.
 
-Why here and not in ``sources/_dialect.py``: that module makes and caches the generated code;
-this one is what the readers (``sources/mavlink.py``) and the daemon (``cbefore.daemon``)
-share of it, and the daemon is not a log source.
+Why here and not in ``sources/``: this is what the readers (``sources/mavlink.py``) and the
+daemon (``cbefore.daemon``) share, and the daemon is not a log source.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
-from types import MappingProxyType, ModuleType
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from cbefore.sources._dialect import load_dialect
+from cbefore import _core
 
 # The constants are module attributes resolved on access (see ``__getattr__``).
 __all__ = ["enum_name", "message_name"]
@@ -35,7 +36,6 @@ __all__ = ["enum_name", "message_name"]
 # ------------------------------------------------------------------- names of the dialect
 MAVLINK_MSG_ID_HEARTBEAT: int
 MAVLINK_MSG_ID_ATTITUDE: int
-MAVLINK_MSG_ID_COMMAND_ACK: int
 MAVLINK_MSG_ID_ESC_STATUS: int
 MAVLINK_MSG_ID_ESC_TELEMETRY_1_TO_4: int
 MAVLINK_MSG_ID_ESC_TELEMETRY_5_TO_8: int
@@ -105,18 +105,38 @@ _COMPONENT_TYPES = (
 )
 
 
-def _multirotor_motors(d: ModuleType) -> Mapping[int, int | None]:
-    return MappingProxyType({getattr(d, f"MAV_TYPE_{k}"): n for k, n in _MOTORS_BY_TYPE.items()})
+@functools.cache
+def _values() -> dict[str, int]:
+    """Every generated name: ``MAVLINK_MSG_ID_<message>`` of the decoded messages and each
+    vendored enum entry."""
+    values = {f"MAVLINK_MSG_ID_{m['name']}": int(m["id"]) for m in _core.tlog_messages()}
+    for entries in _enums().values():
+        values.update(entries)
+    return values
 
 
-def _non_vehicle_types(d: ModuleType) -> frozenset[int]:
-    return frozenset(getattr(d, f"MAV_TYPE_{k}") for k in _COMPONENT_TYPES)
+@functools.cache
+def _enums() -> dict[str, list[tuple[str, int]]]:
+    return _core.mavlink_enums()
 
 
-def _esc_telemetry_first_index(d: ModuleType) -> Mapping[int, int]:
+@functools.cache
+def _message_names() -> dict[int, str]:
+    return {int(m["id"]): str(m["name"]) for m in _core.tlog_messages()}
+
+
+def _multirotor_motors(v: dict[str, int]) -> Mapping[int, int | None]:
+    return MappingProxyType({v[f"MAV_TYPE_{k}"]: n for k, n in _MOTORS_BY_TYPE.items()})
+
+
+def _non_vehicle_types(v: dict[str, int]) -> frozenset[int]:
+    return frozenset(v[f"MAV_TYPE_{k}"] for k in _COMPONENT_TYPES)
+
+
+def _esc_telemetry_first_index(v: dict[str, int]) -> Mapping[int, int]:
     groups = ("1_TO_4", "5_TO_8", "9_TO_12")
     return MappingProxyType(
-        {getattr(d, f"MAVLINK_MSG_ID_ESC_TELEMETRY_{g}"): 4 * k for k, g in enumerate(groups)}
+        {v[f"MAVLINK_MSG_ID_ESC_TELEMETRY_{g}"]: 4 * k for k, g in enumerate(groups)}
     )
 
 
@@ -128,28 +148,28 @@ _DERIVED = {
 
 
 def message_name(msg_id: int) -> str:
-    """The dialect's name of message ``msg_id`` (``ESC_STATUS``), ``#id`` when unknown."""
-    cls = load_dialect().mavlink_map.get(msg_id)
-    return str(cls.msgname) if cls is not None else f"#{msg_id}"
+    """MAVLink's name of message ``msg_id`` (``ESC_STATUS``) among those cbefore decodes (the
+    ones it reads or requests), ``#id`` for any other."""
+    return _message_names().get(msg_id, f"#{msg_id}")
 
 
 def enum_name(enum: str, value: int) -> str | None:
-    """Name of ``value`` in the dialect's enum ``enum`` without the enum's prefix
+    """Name of ``value`` in the vendored enum ``enum`` without the enum's prefix
     (``enum_name("MAV_RESULT", 3) == "UNSUPPORTED"``); None when it has no such entry."""
-    entry = load_dialect().enums.get(enum, {}).get(value)
-    if entry is None:
-        return None
-    return str(entry.name).removeprefix(f"{enum}_")
+    for name, v in _enums().get(enum, []):
+        if v == value:
+            return name.removeprefix(f"{enum}_")
+    return None
 
 
 if not TYPE_CHECKING:  # mypy sees the declarations above; a typo is an error there
 
     def __getattr__(name: str) -> Any:
-        """Resolves a declared name from the dialect on first access and keeps it."""
+        """Resolves a declared name from the generated values on first access and keeps it."""
         if name in _DERIVED:
-            value = _DERIVED[name](load_dialect())
+            value = _DERIVED[name](_values())
         elif name in __annotations__:
-            value = getattr(load_dialect(), name)
+            value = _values()[name]
         else:
             raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
         globals()[name] = value

@@ -16,6 +16,7 @@
 pub mod assemble;
 pub mod crc;
 pub mod decode;
+pub mod enums;
 pub mod error;
 pub mod frame;
 pub mod messages;

@@ -184,6 +184,17 @@ fn tlog_messages<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         .collect()
 }
 
+/// The vendored MAVLink enums (`cbefore-mavlink/xml/enums.xml`, generated at build time):
+/// enum name -> `[(entry name, value)]` in XML order.
+#[pyfunction]
+fn mavlink_enums<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, entries) in mav::enums::ENUMS {
+        d.set_item(*name, entries.to_vec())?;
+    }
+    Ok(d)
+}
+
 /// The ESC rotor-speed assembler (`cbefore.sources.mavlink.EscAssembler` wraps it). The
 /// `max_clock_age_s=0.05` defaults in the signatures are `DEFAULT_MAX_CLOCK_AGE_S` written as a
 /// literal (Python sees a constant expression as `...`); a test checks they agree.
@@ -294,5 +305,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<EscAssembler>()?;
     m.add_function(wrap_pyfunction!(decode_tlog, m)?)?;
     m.add_function(wrap_pyfunction!(tlog_messages, m)?)?;
+    m.add_function(wrap_pyfunction!(mavlink_enums, m)?)?;
     Ok(())
 }
