@@ -366,6 +366,26 @@ impl Reference {
         }
     }
 
+    /// `(Q(u), I(u))`, the same bits as [`Self::quantile`] and [`Self::integrated_quantile`];
+    /// a normal reference evaluates its inverse CDF once for both (the table-free W1 of a
+    /// window holding non-finite values calls this for every rank).
+    fn quantile_and_integral(&self, u: f64) -> (f64, f64) {
+        match *self {
+            Reference::Normal { mu, sigma } => {
+                let z = norm_ppf(u);
+                let i = if u <= 0.0 {
+                    0.0
+                } else if u >= 1.0 {
+                    mu
+                } else {
+                    mu * u - sigma * norm_pdf(z)
+                };
+                (mu + sigma * z, i)
+            }
+            _ => (self.quantile(u), self.integrated_quantile(u)),
+        }
+    }
+
     /// `(F(x), I(F(x)))`.
     fn cdf_and_integral(&self, x: f64) -> (f64, f64) {
         match *self {
@@ -401,8 +421,7 @@ impl Reference {
         for (j, &x) in sorted.iter().enumerate() {
             let u0 = j as f64 / nf;
             let u1 = (j + 1) as f64 / nf;
-            let q1 = self.quantile(u1);
-            let i1 = self.integrated_quantile(u1);
+            let (q1, i1) = self.quantile_and_integral(u1);
             acc += self.rank_cost(x, u0, u1, q0, q1, i0, i1, nf);
             q0 = q1;
             i0 = i1;
@@ -544,10 +563,9 @@ impl W1Table {
     pub fn new(reference: &Reference, n: usize) -> Self {
         let n = n.max(1);
         let nf = n as f64;
-        let q: Vec<f64> = (0..=n).map(|j| reference.quantile(j as f64 / nf)).collect();
-        let i: Vec<f64> = (0..=n)
-            .map(|j| reference.integrated_quantile(j as f64 / nf))
-            .collect();
+        let (q, i): (Vec<f64>, Vec<f64>) = (0..=n)
+            .map(|j| reference.quantile_and_integral(j as f64 / nf))
+            .unzip();
         let mass: Vec<f64> = i.windows(2).map(|w| w[1] - w[0]).collect();
         let fixed = mass.iter().all(|m| (nf * m).abs() <= W1_FIXED_LIMIT);
         let dn = if fixed {
@@ -881,6 +899,23 @@ mod tests {
             prop_assert!((fixed - float).abs() <= bound, "{} vs {}", fixed, float);
             if kind == 0 {
                 prop_assert!((fixed - wasserstein_1d(&a, &b)).abs() <= bound + 1e-12 * scale);
+            }
+        }
+    }
+
+    #[test]
+    fn quantile_and_integral_are_the_separate_functions_bits() {
+        let refs = [
+            Reference::normal(0.35, 0.25).unwrap(),
+            Reference::uniform(0.9, 1.0).unwrap(),
+            Reference::empirical(&[0.1, 0.2, 0.2, 0.7], None).unwrap(),
+        ];
+        for r in &refs {
+            for k in 0..=1000 {
+                let u = k as f64 / 1000.0;
+                let (q, i) = r.quantile_and_integral(u);
+                assert_eq!(q.to_bits(), r.quantile(u).to_bits(), "{u}");
+                assert_eq!(i.to_bits(), r.integrated_quantile(u).to_bits(), "{u}");
             }
         }
     }
