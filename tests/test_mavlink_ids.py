@@ -94,3 +94,31 @@ print("ok")
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
     )
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_link_dialect_has_the_full_dialects_definitions_of_its_messages() -> None:
+    """The daemon's small link dialect decodes its messages as the full dialect does (same
+    CRC_EXTRA, fields and wire order) and leaves every other one undecoded (UNKNOWN_<id>)."""
+    from cbefore.sources._dialect import LINK_MESSAGES, load_dialect, load_link_dialect
+
+    full, link = load_dialect(), load_link_dialect()
+    assert len(link.mavlink_map) == len(LINK_MESSAGES)
+    for name in LINK_MESSAGES:
+        mid = getattr(full, f"MAVLINK_MSG_ID_{name}")
+        a, b = full.mavlink_map[mid], link.mavlink_map[mid]
+        assert (a.crc_extra, a.fieldnames, a.fieldtypes, a.orders) == (
+            b.crc_extra,
+            b.fieldnames,
+            b.fieldtypes,
+            b.orders,
+        ), name
+    sender = full.MAVLink(None, srcSystem=1, srcComponent=1)
+    esc = sender.esc_status_encode(0, 123, [1000, 2000, 3000, 4000], [0.0] * 4, [0.0] * 4)
+    other = sender.system_time_encode(5, 6)
+    receiver = link.MAVLink(None)
+    got = receiver.parse_buffer(bytes(esc.pack(sender)) + bytes(other.pack(sender)))
+    assert [m.get_type() for m in got] == [
+        "ESC_STATUS",
+        f"UNKNOWN_{full.MAVLINK_MSG_ID_SYSTEM_TIME}",
+    ]
+    assert list(got[0].rpm) == [1000, 2000, 3000, 4000]

@@ -37,6 +37,7 @@ __all__ = ["DaemonCore"]
 _COUNTERS = (
     "messages",
     "bad_data",
+    "undecoded",
     "ignored_system",
     "esc_messages",
     "vectors",
@@ -92,8 +93,11 @@ class DaemonCore:
         out: list[Action] = []
         mtype = msg.get_type()
         self.counters["messages"] += 1
-        if mtype == "BAD_DATA" or mtype.startswith("UNKNOWN"):
+        if mtype == "BAD_DATA":
             self.counters["bad_data"] += 1
+            return out
+        if mtype.startswith("UNKNOWN"):  # a message the link's small dialect does not decode
+            self.counters["undecoded"] += 1
             return out
         src = int(msg.get_srcSystem())
         if self.vehicle is None:

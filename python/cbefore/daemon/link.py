@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cbefore.errors import ConfigError
-from cbefore.sources._dialect import DIALECT_NAME, load_dialect
+from cbefore.sources._dialect import LINK_DIALECT_NAME, load_link_dialect
 
 __all__ = ["DEFAULT_CONNECT", "UDP_RCVBUF_BYTES", "Link", "LinkClosed", "LinkSpec", "parse_connect"]
 
@@ -131,7 +131,7 @@ class Link:
         udp_rcvbuf: int = UDP_RCVBUF_BYTES,
     ) -> None:
         self.spec = spec
-        load_dialect()  # registers pymavlink.dialects.v20.cbefore, sets MAVLINK20 for mavutil
+        load_link_dialect()  # registers its module for mavutil, sets MAVLINK20
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             from pymavlink import mavutil
@@ -139,7 +139,7 @@ class Link:
             self.conn: Any = mavutil.mavlink_connection(
                 spec.url,
                 baud=spec.baud,
-                dialect=DIALECT_NAME,
+                dialect=LINK_DIALECT_NAME,
                 source_system=source_system,
                 source_component=source_component,
                 retries=0,

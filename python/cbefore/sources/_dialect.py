@@ -1,4 +1,11 @@
-"""Generation and loading of cbefore's MAVLink dialect (``cbefore/dialects/cbefore.xml``).
+"""Generation and loading of cbefore's MAVLink dialect (``cbefore/dialects/cbefore.xml``), and
+of the small dialect of the daemon's live link.
+
+The full dialect (ardupilotmega plus ESC_STATUS) is the pymavlink reference of the readers and
+the simulator's writer; its generated module holds every message and costs ~95 MiB of memory
+and ~0.5 s to load. The daemon decodes only what it reads and sends (:data:`LINK_MESSAGES`,
+the same XML elements), so its link uses :func:`load_link_dialect`: ~0.1 MiB of generated
+code, and a daemon of ~50 MiB instead of ~130 MiB (docs/performance.md).
 
 The Python module is generated with pymavlink's own generator (``pymavlink.generator.mavgen``)
 at first use, into a per-user cache directory keyed by the pymavlink version and a hash of every
@@ -27,13 +34,54 @@ from types import ModuleType
 
 from cbefore.errors import CbeforeError
 
-__all__ = ["DIALECT_NAME", "cache_dir", "dialect_xml_path", "load_dialect", "use_mavlink2"]
+__all__ = [
+    "DIALECT_NAME",
+    "LINK_DIALECT_NAME",
+    "LINK_MESSAGES",
+    "cache_dir",
+    "dialect_xml_path",
+    "load_dialect",
+    "load_link_dialect",
+    "use_mavlink2",
+]
 
 #: Name the generated module is registered under (``pymavlink.dialects.v20.<name>``).
 DIALECT_NAME = "cbefore"
+#: Name of the daemon's link dialect.
+LINK_DIALECT_NAME = "cbefore_link"
+#: The messages the daemon reads (HEARTBEAT, ATTITUDE, the ESC messages, COMMAND_ACK) or sends
+#: (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT, COMMAND_LONG): its link's dialect. Any other
+#: message arrives as pymavlink's ``UNKNOWN_<id>``, undecoded.
+LINK_MESSAGES = (
+    "HEARTBEAT",
+    "ATTITUDE",
+    "ESC_STATUS",
+    "ESC_TELEMETRY_1_TO_4",
+    "ESC_TELEMETRY_5_TO_8",
+    "ESC_TELEMETRY_9_TO_12",
+    "COMMAND_LONG",
+    "COMMAND_ACK",
+    "STATUSTEXT",
+    "NAMED_VALUE_FLOAT",
+)
+
+#: The enums of the link dialect: those pymavlink's ``mavutil`` reads from its dialect
+#: (``mavutil.mavfile`` starts with MAV_TYPE_FIXED_WING) and those of the daemon's messages.
+LINK_ENUMS = (
+    "MAV_AUTOPILOT",
+    "MAV_CMD",
+    "MAV_COMPONENT",
+    "MAV_MODE",
+    "MAV_MODE_FLAG",
+    "MAV_TYPE",
+    "SERIAL_CONTROL_FLAG",
+    "MAV_STATE",
+    "MAV_RESULT",
+    "MAV_SEVERITY",
+)
 
 _LOCK = threading.Lock()
-_MODULE: ModuleType | None = None
+_MODULES: dict[str, ModuleType] = {}
 
 
 def use_mavlink2() -> None:
@@ -123,16 +171,49 @@ def _prepared_xml(xml_dir: Path) -> tuple[bytes, list[Path]]:
     return ET.tostring(root, encoding="utf-8", xml_declaration=True), files
 
 
-def _generate(target: Path, xml_dir: Path, xml_text: bytes, files: list[Path]) -> None:
+def _link_xml(xml_text: bytes, files: list[Path]) -> bytes:
+    """The link dialect: the :data:`LINK_MESSAGES` and :data:`LINK_ENUMS` elements of the full
+    dialect's XML files, verbatim, in one file without includes."""
+    found: dict[str, ET.Element] = {}
+    enums: dict[str, ET.Element] = {}
+    for root in [ET.fromstring(xml_text), *(ET.parse(f).getroot() for f in files)]:
+        for msg in root.iter("message"):
+            name = msg.get("name", "")
+            if name in LINK_MESSAGES and name not in found:
+                found[name] = msg
+        for enum in root.iter("enum"):
+            if enum.get("name", "") not in LINK_ENUMS:
+                continue
+            if enum.get("name", "") not in enums:
+                enums[enum.get("name", "")] = enum
+            else:  # an enum extended by another file (MAV_CMD by ardupilotmega.xml)
+                enums[enum.get("name", "")].extend(enum.findall("entry"))
+    missing = [m for m in LINK_MESSAGES if m not in found]
+    if missing:
+        raise CbeforeError(f"the MAVLink XML defines no {', '.join(missing)}")
+    root = ET.Element("mavlink")
+    ET.SubElement(root, "version").text = "3"
+    ET.SubElement(root, "dialect").text = "0"
+    ET.SubElement(root, "enums").extend(enums.values())
+    msgs = ET.SubElement(root, "messages")
+    for name in LINK_MESSAGES:
+        msgs.append(found[name])
+    text: bytes = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    return text
+
+
+def _generate(
+    target: Path, xml_dir: Path, xml_text: bytes, files: list[Path], name: str = DIALECT_NAME
+) -> None:
     from pymavlink.generator import mavgen
 
     with tempfile.TemporaryDirectory(prefix="cbefore-mavgen-") as tmp:
         tdir = Path(tmp)
         for f in files:
             shutil.copyfile(f, tdir / f.name)
-        xml_path = tdir / f"{DIALECT_NAME}.xml"
+        xml_path = tdir / f"{name}.xml"
         xml_path.write_bytes(xml_text)
-        out_py = tdir / f"{DIALECT_NAME}.py"
+        out_py = tdir / f"{name}.py"
         opts = mavgen.Opts(str(out_py), wire_protocol="2.0", language="Python3", validate=False)
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf), warnings.catch_warnings():
@@ -158,11 +239,21 @@ def load_dialect() -> ModuleType:
         msg = mav.esc_status_encode(0, time_usec, [r0, r1, r2, r3], [0.0] * 4, [0.0] * 4)
         file.write(struct.pack(">Q", t_us) + msg.pack(mav))
     """
-    global _MODULE
+    return _load(DIALECT_NAME)
+
+
+def load_link_dialect() -> ModuleType:
+    """The generated module of the daemon's link dialect (:data:`LINK_MESSAGES` only, the same
+    definitions as :func:`load_dialect`'s), registered as
+    ``pymavlink.dialects.v20.cbefore_link``; sets MAVLink 2 as :func:`load_dialect` does."""
+    return _load(LINK_DIALECT_NAME)
+
+
+def _load(name: str) -> ModuleType:
     use_mavlink2()  # on every call: a caller imports mavutil next and relies on it
     with _LOCK:
-        if _MODULE is not None:
-            return _MODULE
+        if name in _MODULES:
+            return _MODULES[name]
         import pymavlink
 
         xml_dir = _pymavlink_xml_dir()
@@ -173,12 +264,15 @@ def load_dialect() -> ModuleType:
         for f in files:
             h.update(f.name.encode())
             h.update(f.read_bytes())
+        if name == LINK_DIALECT_NAME:
+            xml_text, files = _link_xml(xml_text, files), []
+            h.update(xml_text)
         ver = str(getattr(pymavlink, "__version__", "unknown")).replace(os.sep, "_")
-        key = f"mavlink_{DIALECT_NAME}_pymavlink{ver}_{h.hexdigest()[:16]}"
+        key = f"mavlink_{name}_pymavlink{ver}_{h.hexdigest()[:16]}"
         target = _writable_dir(cache_dir()) / f"{key}.py"
         if not target.is_file():
-            _generate(target, xml_dir, xml_text, files)
-        modname = f"pymavlink.dialects.v20.{DIALECT_NAME}"
+            _generate(target, xml_dir, xml_text, files, name)
+        modname = f"pymavlink.dialects.v20.{name}"
         spec = importlib.util.spec_from_file_location(modname, target)
         if spec is None or spec.loader is None:
             raise CbeforeError(f"cannot import the generated dialect {target}")
@@ -189,11 +283,11 @@ def load_dialect() -> ModuleType:
                 spec.loader.exec_module(mod)
             except SyntaxError:
                 # a corrupt cache file (should not happen with atomic writes): regenerate once
-                _generate(target, xml_dir, xml_text, files)
+                _generate(target, xml_dir, xml_text, files, name)
                 spec.loader.exec_module(mod)
         sys.modules[modname] = mod
         import pymavlink.dialects.v20 as v20
 
-        setattr(v20, DIALECT_NAME, mod)  # mavutil.set_dialect() uses getattr on the package
-        _MODULE = mod
+        setattr(v20, name, mod)  # mavutil.set_dialect() uses getattr on the package
+        _MODULES[name] = mod
         return mod
