@@ -32,6 +32,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from types import ModuleType
 
+from cbefore import _core
 from cbefore.errors import CbeforeError
 
 __all__ = [
@@ -49,16 +50,12 @@ __all__ = [
 DIALECT_NAME = "cbefore"
 #: Name of the daemon's link dialect.
 LINK_DIALECT_NAME = "cbefore_link"
-#: The messages the daemon reads (HEARTBEAT, ATTITUDE, the ESC messages, COMMAND_ACK) or sends
-#: (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT, COMMAND_LONG): its link's dialect. Any other
-#: message arrives as pymavlink's ``UNKNOWN_<id>``, undecoded.
+#: The messages the daemon reads (those the Rust tlog decoder decodes: HEARTBEAT, ATTITUDE,
+#: the ESC messages; and COMMAND_ACK) or sends (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT,
+#: COMMAND_LONG): its link's dialect. Any other message arrives as pymavlink's
+#: ``UNKNOWN_<id>``, undecoded.
 LINK_MESSAGES = (
-    "HEARTBEAT",
-    "ATTITUDE",
-    "ESC_STATUS",
-    "ESC_TELEMETRY_1_TO_4",
-    "ESC_TELEMETRY_5_TO_8",
-    "ESC_TELEMETRY_9_TO_12",
+    *(str(m["name"]) for m in _core.tlog_messages()),
     "COMMAND_LONG",
     "COMMAND_ACK",
     "STATUSTEXT",
