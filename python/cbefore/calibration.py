@@ -41,7 +41,7 @@ from cbefore.errors import (
     ReferencesOverlapError,
     TelemetryTooSlowError,
 )
-from cbefore.labels import labels_for
+from cbefore.labels import EQ1, LabelRule, labels_for
 from cbefore.profiles import builtin_profile
 from cbefore.sources.base import RotorSpeedLog
 from cbefore.stream import run_stream
@@ -222,6 +222,7 @@ def calibrate(
     name: str | None = None,
     loc_times_s: Sequence[float | None] | None = None,
     progress: Callable[[str], None] | None = None,
+    label_rule: LabelRule = EQ1,
 ) -> Calibration:
     """Builds a profile whose references come from ``nominal`` (and ``loc``) flights.
 
@@ -236,7 +237,7 @@ def calibrate(
     The profile's provenance names every flight used, so an evaluation can check that none of
     its flights was seen in calibration. ``loc_times_s`` gives the LOC label of each ``loc``
     flight when the caller has them (e.g. from a data-set manifest); otherwise each flight's
-    sidecar or attitude is read (:func:`cbefore.labels.labels_for`).
+    sidecar or attitude is read (:func:`cbefore.labels.labels_for` under ``label_rule``).
     """
     if loc_times_s is not None and len(loc_times_s) != len(loc):
         raise ConfigError(f"{len(loc_times_s)} LOC times for {len(loc)} LOC flights")
@@ -294,9 +295,14 @@ def calibrate(
     used_loc: list[str] = []
     for i, log in enumerate(loc):
         name_i = _flight_name(log)
-        t_loc = loc_times_s[i] if loc_times_s is not None else labels_for(log).loc_time_s
+        t_loc = (
+            loc_times_s[i] if loc_times_s is not None else labels_for(log, label_rule).loc_time_s
+        )
         if t_loc is None:
-            raise LogReadError(log.path, "given as a LOC flight but has no LOC label")
+            raise LogReadError(
+                log.path,
+                f"given as a LOC flight but has no LOC label (label rule {label_rule.text})",
+            )
         if progress:
             progress(f"LOC {name_i}")
         tr = ews_trace(log, shaped, method=method)

@@ -23,6 +23,7 @@ from cbefore._core import (
 )
 from cbefore.calibration import ASSUMED_LOC_TEXT, calibrate, overlap_hint
 from cbefore.errors import ConfigError, ReferencesOverlapError, TelemetryTooSlowError
+from cbefore.labels import LABEL_RULE_HELP, parse_label_rule
 from cbefore.profiles import save_profile
 from cbefore.sources import RotorSpeedLog, read_log
 
@@ -142,6 +143,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--method", choices=("linear", "zoh"), default="linear", help="resampling")
     p.add_argument("--name", help="profile name")
+    p.add_argument("--label-rule", default="eq1", metavar="RULE", help=LABEL_RULE_HELP)
     p.set_defaults(func=run)
 
 
@@ -173,6 +175,7 @@ def _floats(text: str | None, option: str) -> list[float] | None:
 
 def run(args: argparse.Namespace) -> int:
     """Runs the command; returns the exit code."""
+    label_rule = parse_label_rule(args.label_rule)
     signals = [s.strip() for s in args.signals.split(",")] if args.signals else None
     if signals is not None and not all(signals):
         raise ConfigError(f"--signals {args.signals!r}: empty name")
@@ -208,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             name=args.name,
             progress=progress,
+            label_rule=label_rule,
         )
     except ReferencesOverlapError as e:
         raise e.with_hint(OVERLAP_HINT) from None

@@ -30,6 +30,7 @@ from cbefore.evaluation.report import (
     to_json,
     write_per_flight_csv,
 )
+from cbefore.labels import LABEL_RULE_HELP, parse_label_rule
 from cbefore.profiles import load_profile
 
 __all__ = ["parse_profile_args", "register", "run"]
@@ -83,6 +84,7 @@ def register(subparsers: Any) -> None:
         help=f"attitude baseline trigger time (PX4 FD_FAIL_*_TTRI; default {ATTITUDE_TRIGGER_S:g})",
     )
     p.add_argument("--method", choices=("linear", "zoh"), default="linear", help="resampling")
+    p.add_argument("--label-rule", default="eq1", metavar="RULE", help=LABEL_RULE_HELP)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -118,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         attitude_trigger_s=args.attitude_trigger_s,
         default_lead_s=args.default_lead_s,
         resample=args.method,
+        label_rule=parse_label_rule(args.label_rule),
     )
     specs = find_flights(args.dataset, args.data_root)
     bar = tqdm(
@@ -141,7 +144,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(to_json(ev), indent=2))
         return 0
-    print(f"data set: {args.dataset} ({len(ev.flights)} flight(s) evaluated)")
+    print(
+        f"data set: {args.dataset} ({len(ev.flights)} flight(s) evaluated; "
+        f"label rule {cfg.label_rule.text})"
+    )
     for line in flights_overview(ev.flights):
         print(line)
     print("profiles (calibration data named by their provenance):")

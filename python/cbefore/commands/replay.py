@@ -31,6 +31,7 @@ import cbefore
 from cbefore._core import REASON_NAMES, STATE_CODES, STATE_NAMES
 from cbefore.errors import InputError, TelemetryTooSlowError
 from cbefore.events import StateEventBuilder, json_line
+from cbefore.labels import EQ1, LABEL_RULE_HELP, LabelRule, loc_time_by_rule, parse_label_rule
 from cbefore.profiles import profile_from_args
 from cbefore.sources import RotorSpeedLog, read_log
 from cbefore.stream import CHUNK_ROWS, StreamResult, onsets, run_stream
@@ -72,6 +73,7 @@ def register(subparsers: Any) -> None:
         "--events", metavar="OUT.jsonl", help="write one JSON line per change of state or reason"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--label-rule", default="eq1", metavar="RULE", help=LABEL_RULE_HELP)
     p.set_defaults(func=run)
 
 
@@ -170,11 +172,13 @@ def replay_log(
     events_out: IO[str] | None = None,
     progress: Callable[[int], None] | None = None,
     rate_hint: bool = True,
+    label_rule: LabelRule = EQ1,
 ) -> dict[str, Any]:
     """Runs one log through :func:`~cbefore.stream.run_stream`; returns its summary dict.
 
     ``rate_hint``: a refusal as too slow names ``--rate`` (the ``--preset`` remedy); without
-    it, calibrating a profile at the log's rate."""
+    it, calibrating a profile at the log's rate. ``label_rule``: which attitude excursions
+    are the LOC label (:mod:`cbefore.labels`)."""
     try:
         res = run_stream(log, profile, method=method, progress=progress)
     except TelemetryTooSlowError as e:
@@ -187,7 +191,7 @@ def replay_log(
         raise e.with_hint(hint) from None
     rate = float(profile.sample_rate_hz)
     t, state, dt_loc = res.t, res.state, res.dt_loc_s
-    label = log.loc_time_s()
+    label = None if log.attitude is None else loc_time_by_rule(log.attitude, label_rule)
     episodes = onsets(res.warning)
     loc_rows = np.flatnonzero(res.loc_now | (state == STATE_CODES["loc"]))
 
@@ -228,6 +232,7 @@ def replay_log(
         "first_warning": first_warning,
         "first_loc_now": at(int(loc_rows[0]) if loc_rows.size else None),
         "loc_label": (None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}),
+        "label_rule": label_rule.text,
         "attitude_available": log.attitude is not None,
         "attitude_source": log.attitude_source,
         "lead_time_s": lead,
@@ -284,8 +289,10 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         out.append(f"  first LOC now:  {_fmt_t(s['first_loc_now'], tl)}")
         if s["attitude_available"]:
             est = ", estimated attitude" if s.get("attitude_source") == "estimated" else ""
+            rule = s.get("label_rule", "eq1")
+            how = "" if rule == "eq1" else f", label rule {rule}"
             out.append(
-                f"  LOC label (|roll| or |pitch| > 90 deg{est}): {_fmt_t(s['loc_label'], tl)}"
+                f"  LOC label (|roll| or |pitch| > 90 deg{est}{how}): {_fmt_t(s['loc_label'], tl)}"
             )
         else:
             out.append("  LOC label: no attitude in the log")
@@ -308,6 +315,7 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``cbefore replay``."""
     profile = profile_from_args(args)
+    label_rule = parse_label_rule(args.label_rule)
     logs = read_log(args.file, args.fmt)
     if args.log_index is not None:
         chosen = [lg for lg in logs if lg.index == args.log_index]
@@ -336,6 +344,7 @@ def run(args: argparse.Namespace) -> int:
                     events_out=ev_fh,
                     progress=bar.update,
                     rate_hint=bool(args.preset),
+                    label_rule=label_rule,
                 )
             )
     if args.json:

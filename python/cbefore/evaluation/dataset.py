@@ -9,7 +9,8 @@
   the reader's ``t_s`` clock) that overrides the log's sidecar / attitude labels; this is how
   logs in read-only folders get a manoeuvre start.
 
-Labels otherwise come from :func:`cbefore.labels.labels_for` (sidecar, then attitude eq. 1).
+Labels otherwise come from :func:`cbefore.labels.labels_for` (sidecar, then attitude, under
+the label rule given: eq. 1 by default).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from cbefore.errors import ConfigError, LogReadError
-from cbefore.labels import FlightLabels, labels_for
+from cbefore.labels import EQ1, FlightLabels, LabelRule, labels_for
 from cbefore.sources import FORMATS, RotorSpeedLog, read_log
 
 __all__ = [
@@ -178,14 +179,15 @@ def _override(labels: dict[str, Any], where: str) -> FlightLabels:
     )
 
 
-def load_flight_file(spec: FlightSpec) -> list[LoadedFlight]:
-    """Reads every log of ``spec`` with its labels. Raises LogReadError."""
+def load_flight_file(spec: FlightSpec, rule: LabelRule = EQ1) -> list[LoadedFlight]:
+    """Reads every log of ``spec`` with its labels (``rule``: which attitude excursions are
+    LOC; a manifest's explicit labels are used as given). Raises LogReadError."""
     if not Path(spec.path).is_file():
         raise LogReadError(spec.path, "flight file not found")
     logs = read_log(spec.path)
     out: list[LoadedFlight] = []
     for log in logs:
         name = spec.name if len(logs) == 1 else f"{spec.name}#{log.index}"
-        labels = _override(spec.labels, spec.path) if spec.labels else labels_for(log)
+        labels = _override(spec.labels, spec.path) if spec.labels else labels_for(log, rule)
         out.append(LoadedFlight(name=name, log=log, labels=labels))
     return out

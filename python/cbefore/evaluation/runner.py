@@ -37,6 +37,7 @@ from cbefore.evaluation.metrics import (
     summarise,
 )
 from cbefore.evaluation.scheduler import map_tasks
+from cbefore.labels import EQ1, LabelRule
 from cbefore.stream import run_stream
 
 __all__ = [
@@ -60,6 +61,7 @@ class EvalConfig:
     attitude_trigger_s: float = ATTITUDE_TRIGGER_S
     default_lead_s: float | None = None
     resample: str = "linear"
+    label_rule: LabelRule = EQ1
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,7 @@ def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
     out = FileResult()
     names = method_names(cfg)
     try:
-        flights = load_flight_file(spec)
+        flights = load_flight_file(spec, cfg.label_rule)
     except (LogReadError, CbeforeError, OSError) as e:
         out.notes.append(f"skipped {spec.name}: {e}")
         out.flights.append(
