@@ -1,0 +1,545 @@
+"""Chooses the recommended profile by measurement and scores it held out (issue 12 items 2, 3).
+
+    python benches/recommend.py [--data /tmp/cbefore-study] [--out docs/results/recommend]
+                                [--jobs 1] [--parts sim,sitl,real,indiflight]
+
+One command, every number from a ``cbefore`` command it runs (listed in ``OUT/commands.txt``):
+
+1. **Simulated flights**, per platform (cinego, datacan75): ``cal`` (seeds 1000..) builds every
+   profile's references; ``select`` (seeds 2000..) scores the candidates; ``eval`` (seeds 0..)
+   is held out and used for nothing but the final rows. Stacks: the paper's (u_p, u_q, u_r,
+   lag-1 AC1, the preset's windows and lambda, unchanged), the current two-signal AC1
+   (u_p, u_q) and the candidate grid (``CANDIDATES``); each is ``cbefore sweep SELECT
+   --calibration CAL`` (calibrated on ``cal`` only, scored on ``select``).
+2. **Selection rule** (calibration flights only; written to ``OUT/selection.md``): over both
+   platforms' ``select`` scores, a candidate is feasible when SysID FP <= 10 % and early FP <= 2 %
+   on each platform; among the feasible (else the least infeasible: smallest summed excess) the
+   highest worse-platform TP rate wins, then the longer worse-platform median lead, then the
+   smaller worse-platform |mean forecast error|.
+3. **Held out**: ``cbefore evaluate`` of the paper's, the current and the recommended profiles
+   on each platform's ``eval``, and cross-platform (a profile calibrated on one platform on the
+   other's ``eval``, unchanged).
+4. **Forecast horizons** (item 3): per detector window, the median time to LOC of the
+   ``select`` LOC flights whose first warning came from that window (fewer than
+   ``MIN_HORIZON_FLIGHTS``: the paper's ``(D_d - D_i)/rate``); the held-out forecast error with
+   these horizons is computed from the held-out per-flight rows (the horizon changes only the
+   dt_LOC issued, never when a warning starts).
+5. **ArduPilot SITL** (``docs/results/sitl_manifest.json``): every stack at 200 Hz calibrated on
+   nominal-aggressive-1 (assumed LOC), scored on the other six logs.
+6. **Real Betaflight logs** (nominal, label rule ``recovering:1.5``): leave-one-out over the
+   >= 500 Hz files (003, 004, acro 2 kHz) at 500 Hz; the 252 Hz 7-inch log with profiles at 252 Hz
+   calibrated on the three >= 500 Hz files.
+7. **INDIflight throws**: profiles calibrated on the three real Betaflight files, applied
+   unchanged; a warning counts from 3 s after the throw's recovery (label rule).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path("/work/shared/data")
+PLATFORMS = ("cinego", "datacan75")
+LAYOUT = "betaflight-quadx"
+LABEL_RULE = "recovering:1.5"
+MIN_HORIZON_FLIGHTS = 3
+MAX_SYSID_FP, MAX_EARLY_FP = 0.10, 0.02
+REAL_FILES = (
+    "betaflight-4.5.1-btfl_003.bbl",
+    "betaflight-4.5.1-btfl_004.bbl",
+    "betaflight-4.5.1-acro-2khz-sample-short.bfl",
+)
+REAL_252 = "betaflight-4.5.3-7inch-252hz-btfl_005.bbl"
+SITL_CALIBRATION = "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+#: Seconds after a throw's recovery from which a warning counts (issue 12 "Done when").
+THROW_GRACE_S = 3.0
+
+
+@dataclass(frozen=True)
+class Stack:
+    """A profile shape; sample counts at 500 Hz (None: the preset's value), rescaled to other
+    rates keeping durations."""
+
+    key: str
+    label: str
+    signals: str
+    detrend: int | None = None
+    ac1: int | None = None
+    windows: tuple[int, int, int] | None = None
+    lam: float | None = None
+
+    def sweep_args(self, rate: float = 500.0) -> list[str]:
+        def sc(n: int) -> int:
+            return max(2, round(n * rate / 500.0))
+
+        out = ["--signals", self.signals]
+        if self.detrend is not None:
+            out += ["--detrend", str(sc(self.detrend))]
+        if self.ac1 is not None:
+            out += ["--ac1", str(sc(self.ac1))]
+        if self.windows is not None:
+            out += ["--windows", ":".join(str(sc(w)) for w in self.windows)]
+        if self.lam is not None:
+            out += ["--lambda", f"{self.lam:g}"]
+        return out
+
+
+PAPER = Stack("paper", "paper u_p,u_q,u_r AC1", "u_p,u_q,u_r")
+CURRENT = Stack("2sig", "current u_p,u_q AC1", "u_p,u_q")
+#: The AC1 candidate grid (windows in samples at 500 Hz; detrend and AC1 window, lambda).
+CANDIDATE_GRID = {
+    "detrend": (25, 50),
+    "ac1": (50, 100),
+    "windows": ((150, 500, 750), (250, 750, 1000), (500, 1000, 1500)),
+    "lambda": (0.88, 0.92, 0.95, 0.97),
+}
+
+COMMANDS: list[str] = []
+
+
+def sh(args: list[str], *, stdout: Path | None = None) -> str:
+    """Runs a command, records it, returns stdout (and writes it to ``stdout``)."""
+    shown = " ".join(shlex.quote(a) for a in args)
+    COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    print(f"$ {shown}", flush=True)
+    t0 = time.perf_counter()
+    res = subprocess.run(args, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        sys.stderr.write(res.stdout + res.stderr)
+        raise SystemExit(f"command failed ({res.returncode}): {shown}")
+    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
+    if stdout is not None:
+        stdout.write_text(res.stdout, encoding="utf-8")
+    return res.stdout
+
+
+def ensure_set(d: Path, plat: str, loc: int, nom: int, fly: int, seed: int, jobs: int) -> None:
+    man = d / "manifest.json"
+    if man.exists():
+        counts = json.loads(man.read_text())["counts"]
+        if counts == {"yaw-loc": loc, "nominal": nom, "flyaway": fly}:
+            return
+    sh(["cbefore", "dataset", "-o", str(d), "--platform", plat, "--loc", str(loc),
+        "--nominal", str(nom), "--flyaway", str(fly), "--seed-start", str(seed),
+        "--format", "csv", "--jobs", str(jobs), "--no-progress"])  # fmt: skip
+
+
+def sweep(dataset: Path, cal: Path, preset: str, args: list[str], out_csv: Path,
+          jobs: int, *, write: Path | None = None, extra: list[str] | None = None,
+          layout: str = LAYOUT) -> list[dict]:  # fmt: skip
+    cmd = ["cbefore", "sweep", str(dataset), "--calibration", str(cal), "--preset", preset,
+           "--layout", layout, *args, "--max-sysid-fp-rate", str(MAX_SYSID_FP),
+           "--max-early-fp-rate", str(MAX_EARLY_FP), "--jobs", str(jobs), "--no-progress",
+           "--csv", str(out_csv), *(extra or [])]  # fmt: skip
+    if write is not None:
+        cmd += ["--write-best", str(write)]
+    sh(cmd)
+    with out_csv.open(encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def evaluate(dataset: Path, profiles: dict[str, Path], out: Path, stem: str, jobs: int,
+             extra: list[str] | None = None) -> dict:  # fmt: skip
+    cmd = ["cbefore", "evaluate", str(dataset)]
+    for label, p in profiles.items():
+        cmd += ["--profile", f"{label}={p}"]
+    cmd += [*(extra or []), "--jobs", str(jobs), "--per-flight", str(out / f"{stem}_per_flight.csv"),
+            "--markdown", str(out / f"{stem}_table.md"), "--json", "--no-progress"]  # fmt: skip
+    doc = json.loads(sh(cmd, stdout=out / f"{stem}.json"))
+    return doc
+
+
+def _f(r: dict, k: str) -> float:
+    return float(r[k]) if r.get(k) not in (None, "") else float("nan")
+
+
+def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[str]]:
+    """The selection rule (module doc) over the candidates' select-split rows."""
+    keyf = ("signals", "detrend", "ac1", "windows", "threshold")
+    by_key: dict[tuple[str, ...], dict[str, dict]] = {}
+    for plat, rows in rows_by_plat.items():
+        for r in rows:
+            by_key.setdefault(tuple(r[k] for k in keyf), {})[plat] = r
+    scored = []
+    for key, per in by_key.items():
+        if len(per) != len(rows_by_plat):
+            continue
+        excess = sum(
+            max(0.0, _f(r, "sysid_fp_rate") - MAX_SYSID_FP)
+            + max(0.0, _f(r, "early_fp_rate") - MAX_EARLY_FP)
+            for r in per.values()
+        )
+        tp = min(_f(r, "tp_rate") for r in per.values())
+        lead = min(_f(r, "lead_median_s") for r in per.values())
+        err = max(abs(_f(r, "error_mean_s")) for r in per.values())
+        scored.append(((excess > 1e-12, excess, -tp, -lead, err), key, per))
+    scored.sort(key=lambda s: s[0])
+    lines = [
+        "| rank | signals | MA | AC1 | windows | lambda | "
+        + " | ".join(f"{p} TP, SysID FP, early FP, lead, err" for p in rows_by_plat)
+        + " | feasible |",
+        "|---|---|---|---|---|---|" + "---|" * len(rows_by_plat) + "---|",
+    ]
+    for i, (k, key, per) in enumerate(scored[:15]):
+        cells = [
+            f"{r['tp']}/{r['n_loc']}, {r['sysid_fp']}/{r['n_nominal']}, {r['early_fp']}, "
+            f"{_f(r, 'lead_median_s'):.2f}, {_f(r, 'error_mean_s'):.2f}"
+            for r in per.values()
+        ]
+        lines.append(
+            f"| {i + 1} | " + " | ".join(key) + " | " + " | ".join(cells)
+            + f" | {'yes' if not k[0] else 'no'} |"
+        )  # fmt: skip
+    return scored[0][1], lines
+
+
+def stack_from_key(key: tuple[str, ...]) -> Stack:
+    sig, dw, aw, win, lam = key
+    w = tuple(int(x) for x in win.split(":"))
+    assert len(w) == 3
+    return Stack("rec", f"recommended {sig} MA {dw} AC1 {aw} D {win} lambda {lam}", sig,
+                 int(dw), int(aw), (w[0], w[1], w[2]), float(lam))  # fmt: skip
+
+
+def horizons(per_flight: Path, method: str, windows: list[int], rate: float) -> dict[float, float]:
+    """dt issued by window i -> calibrated horizon (median time to LOC of the select-split TPs
+    first warned by window i; the paper's value when fewer than MIN_HORIZON_FLIGHTS)."""
+    import numpy as np
+
+    paper = {round((windows[-1] - w) / rate, 6): (windows[-1] - w) / rate for w in windows}
+    leads: dict[float, list[float]] = {k: [] for k in paper}
+    with per_flight.open(encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            if r["method"] == method and r["outcome"] == "TP":
+                leads.setdefault(round(float(r["first_dt_loc_s"]), 6), []).append(
+                    float(r["lead_time_s"])
+                )
+    return {
+        k: float(np.median(v)) if len(v) >= MIN_HORIZON_FLIGHTS else paper.get(k, k)
+        for k, v in leads.items()
+    }
+
+
+def profile_stacks(
+    data: Path, out: Path, args: argparse.Namespace
+) -> tuple[dict[str, dict[str, Path]], Stack]:
+    """Sim sets, every stack calibrated on ``cal`` and scored on ``select``; the selection."""
+    for plat in PLATFORMS:
+        ensure_set(data / plat / "eval", plat, args.loc, args.nominal, args.flyaway, 0, args.jobs)
+        ensure_set(data / plat / "cal", plat, args.cal, args.cal, 0, 1000, args.jobs)
+        ensure_set(data / plat / "select", plat, args.cal, 2 * args.cal, 0, 2000, args.jobs)
+    grid = {k: v[:1] for k, v in CANDIDATE_GRID.items()} if args.quick else CANDIDATE_GRID
+    grid_args = ["--signals", "u_p,u_q"]
+    grid_args += ["--detrend", ",".join(map(str, grid["detrend"]))]
+    grid_args += ["--ac1", ",".join(map(str, grid["ac1"]))]
+    for w in grid["windows"]:
+        grid_args += ["--windows", ":".join(map(str, w))]
+    grid_args += ["--lambda", ",".join(f"{x:g}" for x in grid["lambda"])]
+    rows: dict[str, list[dict]] = {}
+    for plat in PLATFORMS:
+        d = data / plat
+        rows[plat] = sweep(d / "select", d / "cal", plat, grid_args,
+                           out / f"select_{plat}_candidates.csv", args.jobs)  # fmt: skip
+    best_key, table = select(rows)
+    rec = stack_from_key(best_key)
+    (out / "selection.md").write_text(
+        "# Selection on calibration flights only\n\n"
+        "Rows: `cbefore sweep PLATFORM/select --calibration PLATFORM/cal` (calibrated on seeds "
+        "1000.., scored on seeds 2000..; the held-out seeds 0.. are not read). Rule "
+        "(benches/recommend.py): feasible = SysID FP <= 10 % and early FP <= 2 % on both "
+        "platforms; then the highest worse-platform TP rate, the longer worse-platform median "
+        "lead, the smaller worse-platform |mean forecast error|; without a feasible candidate, "
+        "the smallest summed excess first.\n\n" + "\n".join(table) + "\n\n"
+        f"Selected: **{rec.label}**.\n",
+        encoding="utf-8",
+    )
+    profiles: dict[str, dict[str, Path]] = {}
+    for plat in PLATFORMS:
+        d = data / plat
+        profiles[plat] = {}
+        for st in (PAPER, CURRENT, rec):
+            p = d / f"profile_{st.key}.json"
+            sweep(d / "select", d / "cal", plat, st.sweep_args(),
+                  out / f"select_{plat}_{st.key}.csv", args.jobs, write=p)  # fmt: skip
+            profiles[plat][st.key] = p
+    return profiles, rec
+
+
+def _label(st: Stack, plat: str | None = None) -> str:
+    return st.label + (f" [cal {plat}]" if plat else "")
+
+
+def sim_part(data: Path, out: Path, profiles: dict[str, dict[str, Path]], rec: Stack,
+             jobs: int) -> dict[str, dict]:  # fmt: skip
+    docs: dict[str, dict] = {}
+    stacks = (PAPER, CURRENT, rec)
+    for plat in PLATFORMS:
+        other = next(p for p in PLATFORMS if p != plat)
+        profs = {_label(st): profiles[plat][st.key] for st in stacks}
+        docs[f"{plat}"] = evaluate(data / plat / "eval", profs, out, f"heldout_{plat}", jobs)
+        cross = {_label(st, other): profiles[other][st.key] for st in stacks}
+        docs[f"{plat}_cross"] = evaluate(
+            data / plat / "eval", cross, out, f"cross_{other}_on_{plat}", jobs
+        )
+        # forecast horizons from the select split (calibration data) of the recommended profile
+        evaluate(data / plat / "select", {"rec": profiles[plat]["rec"]}, out,
+                 f"select_{plat}_rec_eval", jobs)  # fmt: skip
+    return docs
+
+
+def forecast_part(out: Path, profiles: dict[str, dict[str, Path]], rec: Stack) -> list[str]:
+    """Item 3: the held-out bias of dt_LOC, and what select-calibrated horizons give."""
+    import numpy as np
+
+    from cbefore.profiles import load_profile
+
+    lines = [
+        "| profile (calibrated on) | scored on | TP | mean error s (std), paper horizons "
+        "| horizons from select LOC flights (s per window) | mean error s (std), calibrated |",
+        "|---|---|---|---|---|---|",
+    ]
+    for cal_plat in PLATFORMS:
+        prof = load_profile(profiles[cal_plat]["rec"])
+        h = horizons(out / f"select_{cal_plat}_rec_eval_per_flight.csv", "C-BeFore [rec]",
+                     list(prof.detector_windows), prof.sample_rate_hz)  # fmt: skip
+        for plat in PLATFORMS:
+            stem = f"heldout_{plat}" if plat == cal_plat else f"cross_{cal_plat}_on_{plat}"
+            method = f"C-BeFore [{_label(rec, None if plat == cal_plat else cal_plat)}]"
+            e0, e1 = [], []
+            with (out / f"{stem}_per_flight.csv").open(encoding="utf-8") as fh:
+                for r in csv.DictReader(fh):
+                    if r["method"] != method or r["outcome"] != "TP":
+                        continue
+                    dt = round(float(r["first_dt_loc_s"]), 6)
+                    e0.append(float(r["forecast_error_s"]))
+                    e1.append(-float(r["lead_time_s"]) + h.get(dt, dt))
+            a0, a1 = np.asarray(e0), np.asarray(e1)
+
+            def ms(a: np.ndarray) -> str:
+                if a.size == 0:
+                    return "-"
+                return f"{a.mean():+.3f} ({a.std(ddof=1) if a.size > 1 else 0.0:.3f})"
+
+            hs = ", ".join(f"{k:g}->{v:.2f}" for k, v in sorted(h.items()))
+            lines.append(
+                f"| rec ({cal_plat}) | {plat} eval | {a0.size} | {ms(a0)} | {hs} | {ms(a1)} |"
+            )
+    return lines
+
+
+def sitl_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict:
+    sitl = SHARED / "sitl"
+    manifest = REPO / "docs" / "results" / "sitl_manifest.json"
+    profs: dict[str, Path] = {}
+    for st in (PAPER, CURRENT, rec):
+        p = data / f"sitl_profile_{st.key}.json"
+        sweep(manifest, sitl / SITL_CALIBRATION, "cinego", st.sweep_args(200.0),
+              out / f"sitl_select_{st.key}.csv", jobs, write=p, layout="ardupilot-quadx",
+              extra=["--rate", "200", "--loc-reference", "assumed", "--data-root", str(sitl)])  # fmt: skip
+        profs[_label(st)] = p
+    return evaluate(manifest, profs, out, "sitl", jobs, ["--data-root", str(sitl)])
+
+
+def _real_manifest(path: Path, files: list[str]) -> Path:
+    """A manifest of real nominal logs (labels given: the data README says they are nominal;
+    the same as the recovering label rule gives)."""
+    nominal = {"scenario": "nominal", "loc_time_s": None, "manoeuvre_start_s": None,
+               "flyaway_time_s": None}  # fmt: skip
+    doc = {"flights": [{"file": f, "labels": nominal} for f in files]}
+    path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def real_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict[str, dict]:
+    real = SHARED / "real"
+    docs: dict[str, dict] = {}
+    root = ["--data-root", str(real), "--loc-reference", "assumed"]
+    for held in REAL_FILES:
+        others = [f for f in REAL_FILES if f != held]
+        man = _real_manifest(data / f"real_loo_{held}.json", others)
+        profs: dict[str, Path] = {}
+        for st in (PAPER, CURRENT, rec):
+            p = data / f"real_loo_{held}_{st.key}.json"
+            sweep(real / held, man, "cinego", st.sweep_args(), out / f"real_loo_select_{st.key}.csv",
+                  jobs, write=p, extra=root)  # fmt: skip
+            profs[_label(st)] = p
+        docs[held] = evaluate(real / held, profs, out, f"real_loo_{held}", jobs,
+                              ["--label-rule", LABEL_RULE])  # fmt: skip
+    man = _real_manifest(data / "real_all.json", list(REAL_FILES))
+    profs = {}
+    for st in (PAPER, CURRENT, rec):
+        p = data / f"real_252_{st.key}.json"
+        sweep(real / REAL_252, man, "cinego", st.sweep_args(252.0),
+              out / f"real_252_select_{st.key}.csv", jobs, write=p,
+              extra=[*root, "--rate", "252"])  # fmt: skip
+        profs[_label(st)] = p
+    docs[REAL_252] = evaluate(real / REAL_252, profs, out, "real_252", jobs,
+                              ["--label-rule", LABEL_RULE])  # fmt: skip
+    return docs
+
+
+def indiflight_part(data: Path, out: Path, rec: Stack, jobs: int) -> list[str]:
+    """Profiles calibrated on the real Betaflight logs, applied unchanged to the throws."""
+    import numpy as np
+
+    from cbefore.labels import excursions, parse_label_rule
+    from cbefore.profiles import load_profile
+    from cbefore.sources import read_log
+    from cbefore.stream import onsets, run_stream
+
+    real, indi = SHARED / "real", SHARED / "real" / "indiflight"
+    man = _real_manifest(data / "real_all.json", list(REAL_FILES))
+    profs: dict[str, Path] = {}
+    for st in (PAPER, CURRENT, rec):
+        p = data / f"indiflight_{st.key}.json"
+        sweep(indi, man, "cinego", st.sweep_args(), out / f"indiflight_select_{st.key}.csv", jobs,
+              write=p, extra=["--data-root", str(real), "--loc-reference", "assumed"])  # fmt: skip
+        profs[_label(st)] = p
+    evaluate(indi, profs, out, "indiflight", jobs, ["--label-rule", LABEL_RULE])
+    rule = parse_label_rule(LABEL_RULE)
+    lines = [
+        "| throw log | recovered at s | from s | "
+        + " | ".join(f"{k}: warnings after (first at s)" for k in profs)
+        + " |",
+        "|---|---|---|" + "---|" * len(profs),
+    ]
+    COMMANDS.append(
+        "python: run_stream(throw, profile); warning onsets at or after recovery + "
+        f"{THROW_GRACE_S:g} s, or a warning still on then (benches/recommend.py indiflight_part)"
+    )
+    for f in sorted(indi.glob("*.bfl")):
+        (log,) = read_log(f)
+        assert log.attitude is not None
+        exc = excursions(log.attitude, rule.hold_s)
+        rec_at = max(x.recovered_at_s or float("inf") for x in exc) if exc else 0.0
+        t0 = rec_at + THROW_GRACE_S
+        cells = []
+        for p in profs.values():
+            res = run_stream(log, load_profile(p))
+            w = np.asarray(res.warning)
+            on = res.t[onsets(w)]
+            late = on[on >= t0]
+            i0 = int(np.searchsorted(res.t, t0))
+            still = bool(i0 < w.size and w[i0])
+            n = late.size + int(still)
+            first = (f"{t0:.2f}" if still else f"{late[0]:.2f}") if n else "-"
+            cells.append(f"{n} ({first})")
+        lines.append(f"| {f.name} | {rec_at:.2f} | {t0:.2f} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _row(name: str, m: dict) -> str:
+    def f(x: float | None, d: int = 2) -> str:
+        return "-" if x is None else f"{x:.{d}f}"
+
+    err = "-" if m["error_mean_s"] is None else f"{m['error_mean_s']:+.2f} ({f(m['error_std_s'])})"
+    fly = f"{m['flyaway_detected']}/{m['n_flyaway']}" if m["n_flyaway"] else "-"
+    return (
+        f"| {name} | {m['method'].removeprefix('C-BeFore [').removesuffix(']')} | "
+        f"{m['tp']}/{m['n_loc']} | {m['early_fp']}/{m['n_loc']} | {m['sysid_fp']}/{m['n_nominal']} "
+        f"| {err} | {f(m['lead_median_s'])} | {fly} | {m['skipped'] or ''} |"
+    )
+
+
+HEAD = [
+    "| data (held out) | profile | TP | early FP | SysID FP | forecast error mean (std) s "
+    "| median lead s | flyaway detected | skipped |",
+    "|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
+    lines = [
+        "# Recommended profile: chosen on calibration flights, scored held out (issue 12)",
+        "",
+        "Generated by `python benches/recommend.py` (every command below). Simulated sets per "
+        f"platform: `cal` seeds 1000.. ({args.cal} LOC + {args.cal} nominal) builds references, "
+        f"`select` seeds 2000.. ({args.cal} LOC + {2 * args.cal} nominal) scores candidates, "
+        f"`eval` seeds 0.. ({args.loc} LOC + {args.nominal} nominal + {args.flyaway} flyaway) "
+        "is held out. A nominal-scenario flight that the simulator flew past 90 deg is a LOC "
+        "flight (eq. 1). Real logs use the label rule "
+        f"`{LABEL_RULE}` (docs/evaluation.md: flips and throws are not LOC).",
+        "",
+    ]
+    sel = out / "selection.md"
+    if sel.exists():
+        lines += ["## " + sel.read_text(encoding="utf-8").removeprefix("# "), ""]
+    if "sim" in parts:
+        lines += ["## Held out: simulated flights, same platform and cross-platform", "", *HEAD]
+        for key, doc in parts["sim"].items():
+            plat = key.removesuffix("_cross")
+            name = f"{plat} eval" + (
+                " (profile from the other platform)" if key.endswith("_cross") else ""
+            )
+            lines += [_row(name, m) for m in doc["methods"]]
+        lines += [""]
+    if "forecast" in parts:
+        lines += ["## Forecast timing (item 3)", "",
+                  "Horizon rule: for detector window i, the median time to LOC of the "
+                  "`select` LOC flights whose first warning came from window i (at least "
+                  f"{MIN_HORIZON_FLIGHTS} flights, else the paper's (D_d - D_i)/rate). The "
+                  "calibrated error is t_warn + horizon - t_LOC on the same held-out TPs.", "",
+                  *parts["forecast"], ""]  # fmt: skip
+    if "sitl" in parts:
+        lines += ["## ArduPilot SITL (200 Hz, calibrated on nominal-aggressive-1, assumed LOC)",
+                  "", *HEAD, *(_row("SITL set", m) for m in parts["sitl"]["methods"]), ""]  # fmt: skip
+    if "real" in parts:
+        lines += ["## Real Betaflight logs (nominal; leave-one-out; 252 Hz with 252 Hz profiles "
+                  "calibrated on the three >= 500 Hz files)", "", *HEAD]  # fmt: skip
+        for f, doc in parts["real"].items():
+            lines += [_row(f, m) for m in doc["methods"]]
+        lines += [""]
+    if "indiflight" in parts:
+        lines += ["## INDIflight throws (profiles calibrated on the three real Betaflight files)",
+                  "", *parts["indiflight"], ""]  # fmt: skip
+    lines += ["## Commands (exactly as run)", "", "```", *COMMANDS, "```", ""]
+    (out / "README.md").write_text("\n".join(lines), encoding="utf-8")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--data", type=Path, default=Path("/tmp/cbefore-study"))
+    ap.add_argument("--out", type=Path, default=REPO / "docs" / "results" / "recommend")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--loc", type=int, default=50)
+    ap.add_argument("--nominal", type=int, default=24)
+    ap.add_argument("--flyaway", type=int, default=4)
+    ap.add_argument(
+        "--cal", type=int, default=10, help="cal LOC and nominal flights; select: x1, x2"
+    )
+    ap.add_argument("--parts", default="sim,sitl,real,indiflight")
+    ap.add_argument("--quick", action="store_true", help="one candidate only (a smoke run)")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    args.data.mkdir(parents=True, exist_ok=True)
+    want = set(args.parts.split(","))
+    t0 = time.perf_counter()
+    profiles, rec = profile_stacks(args.data, args.out, args)
+    parts: dict = {}
+    if "sim" in want:
+        parts["sim"] = sim_part(args.data, args.out, profiles, rec, args.jobs)
+        parts["forecast"] = forecast_part(args.out, profiles, rec)
+    if "sitl" in want:
+        parts["sitl"] = sitl_part(args.data, args.out, rec, args.jobs)
+    if "real" in want:
+        parts["real"] = real_part(args.data, args.out, rec, args.jobs)
+    if "indiflight" in want:
+        parts["indiflight"] = indiflight_part(args.data, args.out, rec, args.jobs)
+    (args.out / "commands.txt").write_text("\n".join(COMMANDS) + "\n", encoding="utf-8")
+    write_report(args.out, parts, args)
+    print(f"done in {time.perf_counter() - t0:.0f} s; report {args.out / 'README.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
