@@ -75,15 +75,18 @@ class Stack:
     ac1: int | None = None
     windows: tuple[int, int, int] | None = None
     lam: float | None = None
+    indicator: str | None = None  # None: the preset's AC1; "ar2:WINDOW_S:LAG_S"
 
     def sweep_args(self, rate: float = 500.0) -> list[str]:
         def sc(n: int) -> int:
             return max(2, round(n * rate / 500.0))
 
         out = ["--signals", self.signals]
+        if self.indicator is not None:
+            out += ["--indicator", self.indicator]
         if self.detrend is not None:
             out += ["--detrend", str(sc(self.detrend))]
-        if self.ac1 is not None:
+        if self.ac1 is not None and not (self.indicator or "").startswith("ar2"):
             out += ["--ac1", str(sc(self.ac1))]
         if self.windows is not None:
             out += ["--windows", ":".join(str(sc(w)) for w in self.windows)]
@@ -102,7 +105,23 @@ CANDIDATE_GRID = {
     "lambda": (0.88, 0.92, 0.95, 0.97),
 }
 
+#: The AR(2) candidate grid (``cbefore sweep --indicator ar2:WINDOW_S:LAG_S``), from the
+#: calibration-only exploration (docs/results/ar2_explore.md): detrend >= 50 ms (a 20 ms
+#: moving average removes the ~6 Hz LOC oscillation), window 1.25-1.5 s, lag 6-14 ms.
+AR2_GRID = {
+    "indicator": ("ar2:1.25:0.01", "ar2:1.5:0.01", "ar2:1.25:0.014", "ar2:1.5:0.006"),
+    "detrend": (25, 50),
+    "windows": ((150, 500, 750), (250, 750, 1000)),
+    "lambda": (0.88, 0.92, 0.95),
+}
+
 COMMANDS: list[str] = []
+
+
+def sweep_has_indicator() -> bool:
+    """True when this build's ``cbefore sweep`` takes ``--indicator`` (profile schema v2)."""
+    res = subprocess.run(["cbefore", "sweep", "--help"], capture_output=True, text=True)
+    return "--indicator" in res.stdout
 
 
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
@@ -163,10 +182,13 @@ def _f(r: dict, k: str) -> float:
 
 def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[str]]:
     """The selection rule (module doc) over the candidates' select-split rows."""
-    keyf = ("signals", "detrend", "ac1", "windows", "threshold")
+    keyf = ("signals", "indicator", "detrend", "ac1", "windows", "threshold")
     by_key: dict[tuple[str, ...], dict[str, dict]] = {}
     for plat, rows in rows_by_plat.items():
         for r in rows:
+            r.setdefault("indicator", "ac1")
+            if r["indicator"].startswith("ar2"):
+                r["ac1"] = "-"
             by_key.setdefault(tuple(r[k] for k in keyf), {})[plat] = r
     scored = []
     for key, per in by_key.items():
@@ -183,10 +205,10 @@ def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[s
         scored.append(((excess > 1e-12, excess, -tp, -lead, err), key, per))
     scored.sort(key=lambda s: s[0])
     lines = [
-        "| rank | signals | MA | AC1 | windows | lambda | "
+        "| rank | signals | indicator | MA | AC1 | windows | lambda | "
         + " | ".join(f"{p} TP, SysID FP, early FP, lead, err" for p in rows_by_plat)
         + " | feasible |",
-        "|---|---|---|---|---|---|" + "---|" * len(rows_by_plat) + "---|",
+        "|---|---|---|---|---|---|---|" + "---|" * len(rows_by_plat) + "---|",
     ]
     for i, (k, key, per) in enumerate(scored[:15]):
         cells = [
@@ -202,10 +224,13 @@ def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[s
 
 
 def stack_from_key(key: tuple[str, ...]) -> Stack:
-    sig, dw, aw, win, lam = key
+    sig, ind, dw, aw, win, lam = key
     w = tuple(int(x) for x in win.split(":"))
     assert len(w) == 3
-    return Stack("rec", f"recommended {sig} MA {dw} AC1 {aw} D {win} lambda {lam}", sig,
+    if ind.startswith("ar2"):
+        return Stack("rec", f"recommended {sig} {ind} MA {dw} D {win} lambda {lam}", sig,
+                     int(dw), None, (w[0], w[1], w[2]), float(lam), ind)  # fmt: skip
+    return Stack("rec", f"recommended {sig} AC1 {aw} MA {dw} D {win} lambda {lam}", sig,
                  int(dw), int(aw), (w[0], w[1], w[2]), float(lam))  # fmt: skip
 
 
@@ -243,11 +268,23 @@ def profile_stacks(
     for w in grid["windows"]:
         grid_args += ["--windows", ":".join(map(str, w))]
     grid_args += ["--lambda", ",".join(f"{x:g}" for x in grid["lambda"])]
+    ar2 = AR2_GRID if not args.quick else {k: v[:1] for k, v in AR2_GRID.items()}
+    ar2_args = ["--signals", "u_p,u_q"]
+    for ind in ar2["indicator"]:
+        ar2_args += ["--indicator", ind]
+    ar2_args += ["--detrend", ",".join(map(str, ar2["detrend"]))]
+    for w in ar2["windows"]:
+        ar2_args += ["--windows", ":".join(map(str, w))]
+    ar2_args += ["--lambda", ",".join(f"{x:g}" for x in ar2["lambda"])]
+    with_ar2 = sweep_has_indicator()
     rows: dict[str, list[dict]] = {}
     for plat in PLATFORMS:
         d = data / plat
         rows[plat] = sweep(d / "select", d / "cal", plat, grid_args,
                            out / f"select_{plat}_candidates.csv", args.jobs)  # fmt: skip
+        if with_ar2:
+            rows[plat] += sweep(d / "select", d / "cal", plat, ar2_args,
+                                out / f"select_{plat}_candidates_ar2.csv", args.jobs)  # fmt: skip
     best_key, table = select(rows)
     rec = stack_from_key(best_key)
     (out / "selection.md").write_text(
@@ -257,7 +294,15 @@ def profile_stacks(
         "(benches/recommend.py): feasible = SysID FP <= 10 % and early FP <= 2 % on both "
         "platforms; then the highest worse-platform TP rate, the longer worse-platform median "
         "lead, the smaller worse-platform |mean forecast error|; without a feasible candidate, "
-        "the smallest summed excess first.\n\n" + "\n".join(table) + "\n\n"
+        "the smallest summed excess first.\n\n"
+        + (
+            ""
+            if with_ar2
+            else "AR(2) candidates: not in this build (`cbefore sweep` has no "
+            "`--indicator`); AC1 candidates only.\n\n"
+        )
+        + "\n".join(table)
+        + "\n\n"
         f"Selected: **{rec.label}**.\n",
         encoding="utf-8",
     )
