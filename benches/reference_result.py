@@ -228,6 +228,18 @@ def write_readme(out: Path, commands: list[str]) -> None:
         ("sitl", "ArduPilot SITL (200 Hz, ardupilot-quadx)"),
     ):
         lines += _section(out, stem, title)
+    if (out / "recommend" / "README.md").exists():
+        lines += [
+            "## Recommended profile (issue 12)",
+            "",
+            "Chosen on calibration flights only and scored held out on both simulated "
+            "platforms, cross-platform, the SITL set, the real Betaflight logs (leave-one-out) "
+            "and the INDIflight throws, next to the paper's stack: "
+            "[recommend/README.md](recommend/README.md) (`python benches/recommend.py`). "
+            "The AR(2) parameter exploration on calibration flights: "
+            "[ar2_explore.md](ar2_explore.md) (`python benches/ar2_explore.py`).",
+            "",
+        ]
     figs = sorted(p.name for p in out.glob("*.png"))
     if figs:
         lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
