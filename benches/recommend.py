@@ -124,10 +124,27 @@ def sweep_has_indicator() -> bool:
     return "--indicator" in res.stdout
 
 
+#: Commands already run with this exact text (``--cache``): command -> stdout. The files a
+#: command writes are named in its text, so an unchanged command whose files still exist is
+#: not run again (the data sets are deterministic in their seeds).
+CACHE: dict[str, str] = {}
+CACHE_FILE: Path | None = None
+
+
+def _outputs(args: list[str]) -> list[Path]:
+    opts = ("--csv", "--write-best", "--per-flight", "--markdown", "-o")
+    return [Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in opts]
+
+
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
     COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    if shown in CACHE and all(p.exists() for p in _outputs(args)):
+        print(f"$ {shown}  (cached)", flush=True)
+        if stdout is not None:
+            stdout.write_text(CACHE[shown], encoding="utf-8")
+        return CACHE[shown]
     print(f"$ {shown}", flush=True)
     t0 = time.perf_counter()
     res = subprocess.run(args, capture_output=True, text=True, check=False)
@@ -137,6 +154,9 @@ def sh(args: list[str], *, stdout: Path | None = None) -> str:
     print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
     if stdout is not None:
         stdout.write_text(res.stdout, encoding="utf-8")
+    if CACHE_FILE is not None:
+        CACHE[shown] = res.stdout
+        CACHE_FILE.write_text(json.dumps(CACHE), encoding="utf-8")
     return res.stdout
 
 
@@ -564,7 +584,18 @@ def main() -> int:
     )
     ap.add_argument("--parts", default="sim,sitl,real,indiflight")
     ap.add_argument("--quick", action="store_true", help="one candidate only (a smoke run)")
+    ap.add_argument(
+        "--cache",
+        action="store_true",
+        help="do not rerun a command whose exact text ran before (DATA/commands-cache.json) "
+        "and whose output files exist",
+    )
     args = ap.parse_args()
+    global CACHE_FILE
+    if args.cache:
+        CACHE_FILE = args.data / "commands-cache.json"
+        if CACHE_FILE.exists():
+            CACHE.update(json.loads(CACHE_FILE.read_text(encoding="utf-8")))
     args.out.mkdir(parents=True, exist_ok=True)
     args.data.mkdir(parents=True, exist_ok=True)
     want = set(args.parts.split(","))
