@@ -451,7 +451,9 @@ def real_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict[str, dict]:
     return docs
 
 
-def indiflight_part(data: Path, out: Path, rec: Stack, jobs: int) -> list[str]:
+def indiflight_part(
+    data: Path, out: Path, rec: Stack, jobs: int
+) -> tuple[list[str], dict[str, list[int]]]:
     """Profiles calibrated on the real Betaflight logs, applied unchanged to the throws."""
     import numpy as np
 
@@ -480,6 +482,7 @@ def indiflight_part(data: Path, out: Path, rec: Stack, jobs: int) -> list[str]:
         "python: run_stream(throw, profile); warning onsets at or after recovery + "
         f"{THROW_GRACE_S:g} s, or a warning still on then (benches/recommend.py indiflight_part)"
     )
+    counts: dict[str, list[int]] = {k: [] for k in profs}
     for f in sorted(indi.glob("*.bfl")):
         (log,) = read_log(f)
         assert log.attitude is not None
@@ -487,7 +490,7 @@ def indiflight_part(data: Path, out: Path, rec: Stack, jobs: int) -> list[str]:
         rec_at = max(x.recovered_at_s or float("inf") for x in exc) if exc else 0.0
         t0 = rec_at + THROW_GRACE_S
         cells = []
-        for p in profs.values():
+        for k, p in profs.items():
             res = run_stream(log, load_profile(p))
             w = np.asarray(res.warning)
             on = res.t[onsets(w)]
@@ -495,10 +498,11 @@ def indiflight_part(data: Path, out: Path, rec: Stack, jobs: int) -> list[str]:
             i0 = int(np.searchsorted(res.t, t0))
             still = bool(i0 < w.size and w[i0])
             n = late.size + int(still)
+            counts[k].append(n)
             first = (f"{t0:.2f}" if still else f"{late[0]:.2f}") if n else "-"
             cells.append(f"{n} ({first})")
         lines.append(f"| {f.name} | {rec_at:.2f} | {t0:.2f} | " + " | ".join(cells) + " |")
-    return lines
+    return lines, counts
 
 
 def _row(name: str, m: dict) -> str:
@@ -519,6 +523,94 @@ HEAD = [
     "| median lead s | flyaway detected | skipped |",
     "|---|---|---|---|---|---|---|---|---|",
 ]
+
+
+def _methods(doc: dict, prefix: str) -> list[dict]:
+    return [m for m in doc["methods"] if m["method"].startswith(f"C-BeFore [{prefix}")]
+
+
+def _rate(n: int, d: int) -> float:
+    return n / d if d else float("nan")
+
+
+def done_when(parts: dict, indi_rows: dict[str, list[int]]) -> list[str]:
+    """The issue's "Done when" lines, per stack: the numbers and met / NOT met."""
+    stacks = (
+        ("paper", "paper"),
+        ("current", "current 2-signal AC1"),
+        ("recommended", "recommended"),
+    )
+    lines = ["| criterion | " + " | ".join(n for _, n in stacks) + " |",
+             "|---|" + "---|" * len(stacks)]  # fmt: skip
+
+    def cell(ok: bool, text: str) -> str:
+        return f"{'met' if ok else '**NOT met**'}: {text}"
+
+    crit: list[tuple[str, list[str]]] = []
+    if "sim" in parts:
+        for key, what in (("", "held out, same platform"), ("_cross", "cross-platform")):
+            row = []
+            for prefix, _ in stacks:
+                ms = [m for plat in PLATFORMS for m in _methods(parts["sim"][plat + key], prefix)]
+                if not ms:
+                    row.append("-")
+                    continue
+                tp = min(_rate(m["tp"], m["n_loc"]) for m in ms)
+                efp = max(_rate(m["early_fp"], m["n_loc"]) for m in ms)
+                sfp = max(_rate(m["sysid_fp"], m["n_nominal"]) for m in ms)
+                errs = [m["error_mean_s"] for m in ms]
+                stds = [m["error_std_s"] for m in ms]
+                leads = [m["lead_median_s"] for m in ms]
+                if key:
+                    ok = tp >= 0.90 and sfp <= 0.10
+                    txt = f"TP >= {100 * tp:.0f} %, SysID FP <= {100 * sfp:.0f} %"
+                else:
+                    ok = (
+                        tp >= 0.98 and efp <= 0.02 and sfp <= 0.10
+                        and all(e is not None and abs(e) <= 0.1 for e in errs)
+                        and all(x is not None and x <= 0.25 for x in stds)
+                        and all(x is not None and x >= 0.5 for x in leads)
+                    )  # fmt: skip
+                    fe = ", ".join("-" if e is None else f"{e:+.2f}" for e in errs)
+                    fs = ", ".join("-" if x is None else f"{x:.2f}" for x in stds)
+                    fl = ", ".join("-" if x is None else f"{x:.2f}" for x in leads)
+                    txt = (
+                        f"TP >= {100 * tp:.0f} %, early FP <= {100 * efp:.0f} %, SysID FP <= "
+                        f"{100 * sfp:.0f} %, error {fe} s (std {fs}), lead {fl} s"
+                    )
+                row.append(cell(ok, txt))
+            crit.append((f"sim {what} (cinego, datacan75)", row))
+    if "real" in parts:
+        for name, files in (("real >= 500 Hz, leave-one-out: no warning", REAL_FILES),
+                            ("real 252 Hz, profile at 252 Hz: no warning", (REAL_252,))):  # fmt: skip
+            row = []
+            for prefix, _ in stacks:
+                n = sum(m["sysid_fp"] for f in files for m in _methods(parts["real"][f], prefix))
+                d = sum(m["n_nominal"] for f in files for m in _methods(parts["real"][f], prefix))
+                row.append(cell(n == 0, f"{n}/{d} logs warned"))
+            crit.append((name, row))
+    if indi_rows:
+        row = []
+        for prefix, _ in stacks:
+            ns = next((v for k, v in indi_rows.items() if k.startswith(prefix)), None)
+            row.append(
+                "-" if ns is None else cell(sum(ns) == 0, f"{sum(ns)} warnings in {len(ns)} throws")
+            )
+        crit.append(("INDIflight: no warning from 3 s after recovery", row))
+    if "sitl" in parts:
+        row = []
+        for prefix, _ in stacks:
+            (m,) = _methods(parts["sitl"], prefix)
+            ok = m["tp"] == m["n_loc"] == 3 and m["sysid_fp"] == 0
+            row.append(
+                cell(
+                    ok,
+                    f"{m['tp']}/{m['n_loc']} crashes warned, {m['sysid_fp']}/{m['n_nominal']} no-crash logs warned",
+                )
+            )
+        crit.append(("SITL: 3 crashes warned, no warning on the 3 no-crash logs", row))
+    lines += [f"| {name} | " + " | ".join(r) + " |" for name, r in crit]
+    return lines
 
 
 def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
@@ -564,7 +656,13 @@ def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
         lines += [""]
     if "indiflight" in parts:
         lines += ["## INDIflight throws (profiles calibrated on the three real Betaflight files)",
-                  "", *parts["indiflight"], ""]  # fmt: skip
+                  "", *parts["indiflight"][0], ""]  # fmt: skip
+    lines[4:4] = [
+        "## Done when (issue 12), per stack",
+        "",
+        *done_when(parts, parts["indiflight"][1] if "indiflight" in parts else {}),
+        "",
+    ]
     lines += ["## Commands (exactly as run)", "", "```", *COMMANDS, "```", ""]
     (out / "README.md").write_text("\n".join(lines), encoding="utf-8")
 
