@@ -19,11 +19,10 @@ One command, every number from a ``cbefore`` command it runs (listed in ``OUT/co
 3. **Held out**: ``cbefore evaluate`` of the paper's, the current and the recommended profiles
    on each platform's ``eval``, and cross-platform (a profile calibrated on one platform on the
    other's ``eval``, unchanged).
-4. **Forecast horizons** (item 3): per detector window, the median time to LOC of the
-   ``select`` LOC flights whose first warning came from that window (fewer than
-   ``MIN_HORIZON_FLIGHTS``: the paper's ``(D_d - D_i)/rate``); the held-out forecast error with
-   these horizons is computed from the held-out per-flight rows (the horizon changes only the
-   dt_LOC issued, never when a warning starts).
+4. **Forecast horizons** (item 3): each small window's horizon is the paper's
+   ``(D_d - D_i)/rate`` minus the mean forecast error of the ``select`` TPs (fewer than
+   ``MIN_HORIZON_FLIGHTS``: the paper's), clipped at 0, the largest window 0; set as the
+   profile's ``forecast_horizons_s`` (schema v2) and measured held out with ``cbefore evaluate``.
 5. **ArduPilot SITL** (``docs/results/sitl_manifest.json``): every stack at 200 Hz calibrated on
    nominal-aggressive-1 (assumed LOC), scored on the other six logs.
 6. **Real Betaflight logs** (nominal, label rule ``recovering:1.5``): leave-one-out over the
@@ -254,23 +253,39 @@ def stack_from_key(key: tuple[str, ...]) -> Stack:
                  int(dw), int(aw), (w[0], w[1], w[2]), float(lam))  # fmt: skip
 
 
-def horizons(per_flight: Path, method: str, windows: list[int], rate: float) -> dict[float, float]:
-    """dt issued by window i -> calibrated horizon (median time to LOC of the select-split TPs
-    first warned by window i; the paper's value when fewer than MIN_HORIZON_FLIGHTS)."""
-    import numpy as np
-
-    paper = {round((windows[-1] - w) / rate, 6): (windows[-1] - w) / rate for w in windows}
-    leads: dict[float, list[float]] = {k: [] for k in paper}
-    with per_flight.open(encoding="utf-8") as fh:
+def calibrated_horizons(
+    select_csv: Path, method: str, windows: list[int], rate: float
+) -> tuple[list[float], float | None, int]:
+    """The horizon rule (module doc): the paper's ``(D_d - D_i)/rate`` minus the mean forecast
+    error of the ``select`` TPs (clipped at 0; the largest window stays 0, "LOC now"); the
+    paper's horizons when fewer than MIN_HORIZON_FLIGHTS TPs. Returns (horizons, bias, n)."""
+    errs = []
+    with select_csv.open(encoding="utf-8") as fh:
         for r in csv.DictReader(fh):
             if r["method"] == method and r["outcome"] == "TP":
-                leads.setdefault(round(float(r["first_dt_loc_s"]), 6), []).append(
-                    float(r["lead_time_s"])
-                )
-    return {
-        k: float(np.median(v)) if len(v) >= MIN_HORIZON_FLIGHTS else paper.get(k, k)
-        for k, v in leads.items()
-    }
+                errs.append(float(r["forecast_error_s"]))
+    paper = [(windows[-1] - w) / rate for w in windows]
+    if len(errs) < MIN_HORIZON_FLIGHTS:
+        return paper, None, len(errs)
+    bias = sum(errs) / len(errs)
+    return [max(0.0, h - bias) for h in paper[:-1]] + [0.0], bias, len(errs)
+
+
+def with_horizons(src: Path, dst: Path, horizons: list[float], note: str) -> Path:
+    """``src`` with ``config.forecast_horizons_s`` set (profile schema v2), validated."""
+    from cbefore import Profile
+
+    doc = json.loads(src.read_text(encoding="utf-8"))
+    doc["config"]["forecast_horizons_s"] = [round(h, 4) for h in horizons]
+    doc["name"] += " + calibrated horizons"
+    doc["provenance"] += "; " + note
+    text = json.dumps(doc, indent=2)
+    Profile.from_json(text)
+    dst.write_text(text + "\n", encoding="utf-8")
+    COMMANDS.append(
+        f"python: {dst.name} = {src.name} with forecast_horizons_s {doc['config']['forecast_horizons_s']}"
+    )
+    return dst
 
 
 def profile_stacks(
@@ -360,43 +375,51 @@ def sim_part(data: Path, out: Path, profiles: dict[str, dict[str, Path]], rec: S
     return docs
 
 
-def forecast_part(out: Path, profiles: dict[str, dict[str, Path]], rec: Stack) -> list[str]:
-    """Item 3: the held-out bias of dt_LOC, and what select-calibrated horizons give."""
-    import numpy as np
-
+def forecast_part(
+    data: Path, out: Path, profiles: dict[str, dict[str, Path]], rec: Stack, sim: dict, jobs: int
+) -> list[str]:
+    """Item 3: the held-out bias of dt_LOC with the paper's horizons, and with horizons
+    calibrated on the select split (measured: the horizon also moves when forecasts expire)."""
+    from cbefore import PROFILE_VERSION
     from cbefore.profiles import load_profile
 
     lines = [
-        "| profile (calibrated on) | scored on | TP | mean error s (std), paper horizons "
-        "| horizons from select LOC flights (s per window) | mean error s (std), calibrated |",
+        "| profile (calibrated on) | scored on | paper horizons: TP, error mean (std) s, "
+        "median lead s | select bias s (n) | calibrated horizons s | calibrated: TP, error "
+        "mean (std) s, median lead s |",
         "|---|---|---|---|---|---|",
     ]
+
+    def trio(m: dict) -> str:
+        if m["error_mean_s"] is None:
+            return f"{m['tp']}/{m['n_loc']}, -"
+        return (
+            f"{m['tp']}/{m['n_loc']}, {m['error_mean_s']:+.3f} ({m['error_std_s']:.3f}), "
+            f"{m['lead_median_s']:.2f}"
+        )
+
     for cal_plat in PLATFORMS:
-        prof = load_profile(profiles[cal_plat]["rec"])
-        h = horizons(out / f"select_{cal_plat}_rec_eval_per_flight.csv", "C-BeFore [rec]",
-                     list(prof.detector_windows), prof.sample_rate_hz)  # fmt: skip
+        src = profiles[cal_plat]["rec"]
+        prof = load_profile(src)
+        h, bias, n = calibrated_horizons(
+            out / f"select_{cal_plat}_rec_eval_per_flight.csv", "C-BeFore [rec]",
+            list(prof.detector_windows), prof.sample_rate_hz,
+        )  # fmt: skip
+        hp = None
+        if PROFILE_VERSION >= 2 and bias is not None:
+            hp = with_horizons(src, data / cal_plat / "profile_rec_h.json", h,
+                               f"horizons: paper's minus the select-split bias {bias:+.3f} s")  # fmt: skip
         for plat in PLATFORMS:
-            stem = f"heldout_{plat}" if plat == cal_plat else f"cross_{cal_plat}_on_{plat}"
-            method = f"C-BeFore [{_label(rec, None if plat == cal_plat else cal_plat)}]"
-            e0, e1 = [], []
-            with (out / f"{stem}_per_flight.csv").open(encoding="utf-8") as fh:
-                for r in csv.DictReader(fh):
-                    if r["method"] != method or r["outcome"] != "TP":
-                        continue
-                    dt = round(float(r["first_dt_loc_s"]), 6)
-                    e0.append(float(r["forecast_error_s"]))
-                    e1.append(-float(r["lead_time_s"]) + h.get(dt, dt))
-            a0, a1 = np.asarray(e0), np.asarray(e1)
-
-            def ms(a: np.ndarray) -> str:
-                if a.size == 0:
-                    return "-"
-                return f"{a.mean():+.3f} ({a.std(ddof=1) if a.size > 1 else 0.0:.3f})"
-
-            hs = ", ".join(f"{k:g}->{v:.2f}" for k, v in sorted(h.items()))
-            lines.append(
-                f"| rec ({cal_plat}) | {plat} eval | {a0.size} | {ms(a0)} | {hs} | {ms(a1)} |"
-            )
+            key = plat if plat == cal_plat else f"{plat}_cross"
+            (m0,) = _methods(sim[key], "recommended")
+            cell = "- (profile schema v1: no forecast_horizons_s)" if hp is None else "-"
+            if hp is not None:
+                doc = evaluate(data / plat / "eval", {"rec + horizons": hp}, out,
+                               f"horizons_{cal_plat}_on_{plat}", jobs)  # fmt: skip
+                cell = trio(doc["methods"][0])
+            b = "-" if bias is None else f"{bias:+.3f} ({n})"
+            hs = ", ".join(f"{x:.3f}" for x in h)
+            lines.append(f"| rec ({cal_plat}) | {plat} eval | {trio(m0)} | {b} | {hs} | {cell} |")
     return lines
 
 
@@ -640,10 +663,11 @@ def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
         lines += [""]
     if "forecast" in parts:
         lines += ["## Forecast timing (item 3)", "",
-                  "Horizon rule: for detector window i, the median time to LOC of the "
-                  "`select` LOC flights whose first warning came from window i (at least "
-                  f"{MIN_HORIZON_FLIGHTS} flights, else the paper's (D_d - D_i)/rate). The "
-                  "calibrated error is t_warn + horizon - t_LOC on the same held-out TPs.", "",
+                  "Horizon rule: each small window's horizon is the paper's (D_d - D_i)/rate "
+                  "minus the mean forecast error of the `select` TPs (the calibration split; "
+                  f"at least {MIN_HORIZON_FLIGHTS} TPs, else the paper's), clipped at 0; the "
+                  "largest window stays 0 (LOC now). Both columns are measured held out "
+                  "(`cbefore evaluate`; a horizon also changes when a forecast expires).", "",
                   *parts["forecast"], ""]  # fmt: skip
     if "sitl" in parts:
         lines += ["## ArduPilot SITL (200 Hz, calibrated on nominal-aggressive-1, assumed LOC)",
@@ -702,7 +726,9 @@ def main() -> int:
     parts: dict = {}
     if "sim" in want:
         parts["sim"] = sim_part(args.data, args.out, profiles, rec, args.jobs)
-        parts["forecast"] = forecast_part(args.out, profiles, rec)
+        parts["forecast"] = forecast_part(
+            args.data, args.out, profiles, rec, parts["sim"], args.jobs
+        )
     if "sitl" in want:
         parts["sitl"] = sitl_part(args.data, args.out, rec, args.jobs)
     if "real" in want:
