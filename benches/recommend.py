@@ -681,11 +681,13 @@ def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
     if "indiflight" in parts:
         lines += ["## INDIflight throws (profiles calibrated on the three real Betaflight files)",
                   "", *parts["indiflight"][0], ""]  # fmt: skip
+    notes = out / "notes.md"  # findings, written by hand from the tables below
     lines[4:4] = [
         "## Done when (issue 12), per stack",
         "",
         *done_when(parts, parts["indiflight"][1] if "indiflight" in parts else {}),
         "",
+        *([notes.read_text(encoding="utf-8").strip(), ""] if notes.exists() else []),
     ]
     lines += ["## Commands (exactly as run)", "", "```", *COMMANDS, "```", ""]
     (out / "README.md").write_text("\n".join(lines), encoding="utf-8")
