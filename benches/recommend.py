@@ -75,12 +75,15 @@ class Stack:
     windows: tuple[int, int, int] | None = None
     lam: float | None = None
     indicator: str | None = None  # None: the preset's AC1; "ar2:WINDOW_S:LAG_S"
+    loc_ref: str = "data"  # LOC reference on the simulator: data-driven or assumed
 
     def sweep_args(self, rate: float = 500.0) -> list[str]:
         def sc(n: int) -> int:
             return max(2, round(n * rate / 500.0))
 
         out = ["--signals", self.signals]
+        if self.loc_ref != "data":
+            out += ["--loc-reference", self.loc_ref]
         if self.indicator is not None:
             out += ["--indicator", self.indicator]
         if self.detrend is not None:
@@ -107,11 +110,15 @@ CANDIDATE_GRID = {
 #: The AR(2) candidate grid (``cbefore sweep --indicator ar2:WINDOW_S:LAG_S``), from the
 #: calibration-only exploration (docs/results/ar2_explore.md): detrend >= 50 ms (a 20 ms
 #: moving average removes the ~6 Hz LOC oscillation), window 1.25-1.5 s, lag 6-14 ms.
+#: A smoke sweep on cinego select showed the data-driven LOC reference of the AR(2) modulus
+#: full of zeros (the indicator is 0 for much of the span before LOC) and the detector windows
+#: of AC1 too long for an indicator that is already a 1.25 s window; so the AR(2) candidates use
+#: the assumed AR(2) LOC reference and shorter detector windows.
 AR2_GRID = {
-    "indicator": ("ar2:1.25:0.01", "ar2:1.5:0.01", "ar2:1.25:0.014", "ar2:1.5:0.006"),
+    "indicator": ("ar2:1.25:0.01", "ar2:1.5:0.01"),
     "detrend": (25, 50),
-    "windows": ((150, 500, 750), (250, 750, 1000)),
-    "lambda": (0.88, 0.92, 0.95),
+    "windows": ((50, 150, 250), (100, 250, 500)),
+    "lambda": (0.8, 0.88, 0.92),
 }
 
 COMMANDS: list[str] = []
@@ -201,7 +208,7 @@ def _f(r: dict, k: str) -> float:
 
 def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[str]]:
     """The selection rule (module doc) over the candidates' select-split rows."""
-    keyf = ("signals", "indicator", "detrend", "ac1", "windows", "threshold")
+    keyf = ("signals", "indicator", "detrend", "ac1", "windows", "threshold", "loc_reference")
     by_key: dict[tuple[str, ...], dict[str, dict]] = {}
     for plat, rows in rows_by_plat.items():
         for r in rows:
@@ -224,10 +231,10 @@ def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[s
         scored.append(((excess > 1e-12, excess, -tp, -lead, err), key, per))
     scored.sort(key=lambda s: s[0])
     lines = [
-        "| rank | signals | indicator | MA | AC1 | windows | lambda | "
+        "| rank | signals | indicator | MA | AC1 | windows | lambda | LOC ref | "
         + " | ".join(f"{p} TP, SysID FP, early FP, lead, err" for p in rows_by_plat)
         + " | feasible |",
-        "|---|---|---|---|---|---|---|" + "---|" * len(rows_by_plat) + "---|",
+        "|---|---|---|---|---|---|---|---|" + "---|" * len(rows_by_plat) + "---|",
     ]
     for i, (k, key, per) in enumerate(scored[:15]):
         cells = [
@@ -243,12 +250,12 @@ def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[s
 
 
 def stack_from_key(key: tuple[str, ...]) -> Stack:
-    sig, ind, dw, aw, win, lam = key
+    sig, ind, dw, aw, win, lam, lref = key
     w = tuple(int(x) for x in win.split(":"))
     assert len(w) == 3
     if ind.startswith("ar2"):
-        return Stack("rec", f"recommended {sig} {ind} MA {dw} D {win} lambda {lam}", sig,
-                     int(dw), None, (w[0], w[1], w[2]), float(lam), ind)  # fmt: skip
+        return Stack("rec", f"recommended {sig} {ind} MA {dw} D {win} lambda {lam} {lref}-LOC",
+                     sig, int(dw), None, (w[0], w[1], w[2]), float(lam), ind, lref)  # fmt: skip
     return Stack("rec", f"recommended {sig} AC1 {aw} MA {dw} D {win} lambda {lam}", sig,
                  int(dw), int(aw), (w[0], w[1], w[2]), float(lam))  # fmt: skip
 
@@ -304,7 +311,7 @@ def profile_stacks(
         grid_args += ["--windows", ":".join(map(str, w))]
     grid_args += ["--lambda", ",".join(f"{x:g}" for x in grid["lambda"])]
     ar2 = AR2_GRID if not args.quick else {k: v[:1] for k, v in AR2_GRID.items()}
-    ar2_args = ["--signals", "u_p,u_q"]
+    ar2_args = ["--signals", "u_p,u_q", "--loc-reference", "assumed"]
     for ind in ar2["indicator"]:
         ar2_args += ["--indicator", ind]
     ar2_args += ["--detrend", ",".join(map(str, ar2["detrend"]))]
@@ -317,9 +324,12 @@ def profile_stacks(
         d = data / plat
         rows[plat] = sweep(d / "select", d / "cal", plat, grid_args,
                            out / f"select_{plat}_candidates.csv", args.jobs)  # fmt: skip
+        for r in rows[plat]:
+            r["loc_reference"] = "data"
         if with_ar2:
-            rows[plat] += sweep(d / "select", d / "cal", plat, ar2_args,
-                                out / f"select_{plat}_candidates_ar2.csv", args.jobs)  # fmt: skip
+            ar2_rows = sweep(d / "select", d / "cal", plat, ar2_args,
+                             out / f"select_{plat}_candidates_ar2.csv", args.jobs)  # fmt: skip
+            rows[plat] += [{**r, "loc_reference": "assumed"} for r in ar2_rows]
     best_key, table = select(rows)
     rec = stack_from_key(best_key)
     (out / "selection.md").write_text(
