@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import shlex
 import subprocess
 import sys
@@ -142,15 +143,21 @@ def _outputs(args: list[str]) -> list[Path]:
     return [Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in opts]
 
 
+def _cache_key(shown: str) -> str:
+    """The command without ``--jobs N`` (results are the same for any number of workers)."""
+    return re.sub(r" --jobs \d+", "", shown)
+
+
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
     COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
-    if shown in CACHE and all(p.exists() for p in _outputs(args)):
+    key = _cache_key(shown)
+    if key in CACHE and all(p.exists() for p in _outputs(args)):
         print(f"$ {shown}  (cached)", flush=True)
         if stdout is not None:
-            stdout.write_text(CACHE[shown], encoding="utf-8")
-        return CACHE[shown]
+            stdout.write_text(CACHE[key], encoding="utf-8")
+        return CACHE[key]
     print(f"$ {shown}", flush=True)
     t0 = time.perf_counter()
     res = subprocess.run(args, capture_output=True, text=True, check=False)
@@ -161,7 +168,7 @@ def sh(args: list[str], *, stdout: Path | None = None) -> str:
     if stdout is not None:
         stdout.write_text(res.stdout, encoding="utf-8")
     if CACHE_FILE is not None:
-        CACHE[shown] = res.stdout
+        CACHE[key] = res.stdout
         CACHE_FILE.write_text(json.dumps(CACHE), encoding="utf-8")
     return res.stdout
 
@@ -729,7 +736,8 @@ def main() -> int:
     if args.cache:
         CACHE_FILE = args.data / "commands-cache.json"
         if CACHE_FILE.exists():
-            CACHE.update(json.loads(CACHE_FILE.read_text(encoding="utf-8")))
+            old = json.loads(CACHE_FILE.read_text(encoding="utf-8"))
+            CACHE.update({_cache_key(k): v for k, v in old.items()})
     args.out.mkdir(parents=True, exist_ok=True)
     args.data.mkdir(parents=True, exist_ok=True)
     want = set(args.parts.split(","))
