@@ -144,15 +144,27 @@ def _outputs(args: list[str]) -> list[Path]:
 
 
 def _cache_key(shown: str) -> str:
-    """The command without ``--jobs N`` (results are the same for any number of workers)."""
-    return re.sub(r" --jobs \d+", "", shown)
+    """The command without ``--jobs N`` (results are the same for any number of workers),
+    plus a digest of every JSON file it reads (profiles, manifests): a profile rewritten at the
+    same path must not reuse the old result."""
+    import hashlib
+
+    digests = []
+    toks = shlex.split(shown)
+    for i, tok in enumerate(toks):
+        if i and toks[i - 1] in ("--write-best", "--csv", "--per-flight", "--markdown", "-o"):
+            continue  # an output
+        path = Path(tok.partition("=")[2] or tok)
+        if path.suffix == ".json" and path.is_file():
+            digests.append(hashlib.sha1(path.read_bytes()).hexdigest()[:12])
+    return re.sub(r" --jobs \d+", "", shown) + (" #" + ",".join(digests) if digests else "")
 
 
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
     COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
-    key = _cache_key(shown)
+    key = _cache_key(shown)  # before the command rewrites any of its outputs
     if key in CACHE and all(p.exists() for p in _outputs(args)):
         print(f"$ {shown}  (cached)", flush=True)
         if stdout is not None:
@@ -736,8 +748,7 @@ def main() -> int:
     if args.cache:
         CACHE_FILE = args.data / "commands-cache.json"
         if CACHE_FILE.exists():
-            old = json.loads(CACHE_FILE.read_text(encoding="utf-8"))
-            CACHE.update({_cache_key(k): v for k, v in old.items()})
+            CACHE.update(json.loads(CACHE_FILE.read_text(encoding="utf-8")))
     args.out.mkdir(parents=True, exist_ok=True)
     args.data.mkdir(parents=True, exist_ok=True)
     want = set(args.parts.split(","))
