@@ -9,7 +9,7 @@ One command, every number from a ``cbefore`` command it runs (listed in ``OUT/co
    profile's references; ``select`` (seeds 2000..) scores the candidates; ``eval`` (seeds 0..)
    is held out and used for nothing but the final rows. Stacks: the paper's (u_p, u_q, u_r,
    lag-1 AC1, the preset's windows and lambda, unchanged), the current two-signal AC1
-   (u_p, u_q) and the candidate grid (``CANDIDATES``); each is ``cbefore sweep SELECT
+   (u_p, u_q) and the candidate grids (``CANDIDATE_GRID`` AC1, ``AR2_GRID``); each is ``cbefore sweep SELECT
    --calibration CAL`` (calibrated on ``cal`` only, scored on ``select``).
 2. **Selection rule** (calibration flights only; written to ``OUT/selection.md``): over both
    platforms' ``select`` scores, a candidate is feasible when SysID FP <= 10 % and early FP <= 2 %
