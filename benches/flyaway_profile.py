@@ -43,7 +43,6 @@ import json
 import math
 import subprocess
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,7 +51,7 @@ from cbefore import Profile
 from cbefore.calibration import calibrate
 from cbefore.errors import CbeforeError
 from cbefore.evaluation.baselines import cascade_warnings
-from cbefore.evaluation.dataset import LoadedFlight, find_flights, load_flight_file
+from cbefore.evaluation.dataset import FlightSpec, LoadedFlight, find_flights, load_flight_file
 from cbefore.evaluation.metrics import FlightOutcome, MethodSummary, classify, summarise
 from cbefore.stream import run_stream
 
@@ -92,11 +91,13 @@ class Candidate:
 #: issue 12's recommendation in the study branch (u_p,u_q AR(2) 1.5 s at 10 ms, MA 50): the
 #: yaw-LOC component, and the reference row that does not see the flyaways.
 A10 = Component("a10", 1.5, 0.01, 50)
+#: One sample at 500 Hz (at another rate a lag-1 component keeps one sample).
+L1_LAG_S = 0.002
 #: Lag-1-sample components (the flyaway study's indicator), windows 0.5 and 1.25 s.
 L1 = {
-    "l1w125m25": Component("l1w125m25", 1.25, 0.002, 25),
-    "l1w05m25": Component("l1w05m25", 0.5, 0.002, 25),
-    "l1w125m50": Component("l1w125m50", 1.25, 0.002, 50),
+    "l1w125m25": Component("l1w125m25", 1.25, L1_LAG_S, 25),
+    "l1w05m25": Component("l1w05m25", 0.5, L1_LAG_S, 25),
+    "l1w125m50": Component("l1w125m50", 1.25, L1_LAG_S, 50),
 }
 WINDOWS = ((50, 150, 250), (100, 250, 500))
 
@@ -127,37 +128,48 @@ def load(folder: Path) -> list[LoadedFlight]:
     return out
 
 
-def component_profile(c: Component, plat: str, cal: Sequence[LoadedFlight]) -> Profile:
+def component_profile(
+    c: Component, preset: str, cal: Sequence[LoadedFlight], *, layout: str = LAYOUT,
+    rate_hz: float | None = None,
+) -> Profile:  # fmt: skip
+    """Nominal reference from ``cal``'s nominal flights, the assumed AR(2) LOC reference. At
+    another rate the detrend keeps its duration and a lag-1 component keeps one sample."""
     nominal = [fl.log for fl in cal if fl.category == "nominal"]
+    scale = (rate_hz or 500.0) / 500.0
+    lag_s = c.lag_s if c.lag_s != L1_LAG_S or rate_hz is None else 1.0 / rate_hz
     return calibrate(
         nominal,
-        preset=plat,
-        layout=LAYOUT,
+        preset=preset,
+        layout=layout,
+        rate_hz=rate_hz,
         signals=list(c.signals),
-        detrend_window=c.detrend,
+        detrend_window=max(2, round(c.detrend * scale)),
         indicator="ar2",
         ar2_window_s=c.window_s,
-        ar2_lag_s=c.lag_s,
+        ar2_lag_s=lag_s,
         refuse_overlap=True,
-        name=f"{plat} {c.key}",
+        name=f"{preset} {c.key}",
     ).profile
 
 
-def compose(parts: Sequence[Profile], cand: Candidate, plat: str) -> Profile:
-    """One profile stacking every component's signals (config and references concatenated)."""
+def compose(parts: Sequence[Profile], cand: Candidate, plat: str, scale: float = 1.0) -> Profile:
+    """One profile stacking every component's signals (config and references concatenated);
+    detector windows ``cand.windows`` (samples at 500 Hz) times ``scale``."""
     docs = [json.loads(p.to_json()) for p in parts]
     out = docs[0]
     for d in docs[1:]:
         out["config"]["signals"] += d["config"]["signals"]
         out["references"] += d["references"]
-    out["config"]["detector_windows"] = list(cand.windows)
+    out["config"]["detector_windows"] = [max(2, round(w * scale)) for w in cand.windows]
     out["config"]["threshold"] = cand.lam
     out["name"] = f"flyaway_profile {plat} {cand.key}"
     out["provenance"] = " | ".join(d["provenance"] for d in docs)
     return Profile.from_json(json.dumps(out))
 
 
-def score(prof: Profile, flights: Sequence[LoadedFlight]) -> tuple[MethodSummary, list[FlightOutcome]]:
+def score(
+    prof: Profile, flights: Sequence[LoadedFlight]
+) -> tuple[MethodSummary, list[FlightOutcome]]:
     outs: list[FlightOutcome] = []
     for fl in flights:
         try:
@@ -240,12 +252,77 @@ HEAD = ("| candidate | platform | yaw-LOC TP | early FP | SysID FP | flyaways be
         "lead) | forecast error mean (std), s | LOC lead median, s |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
 
 
+SITL_NOMINAL = Path("/work/shared/data/sitl/ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog")
+SITL_MANIFEST = REPO / "docs/results/sitl_flyaway_manifest.json"
+SITL_DATA = REPO / "data/sitl-flyaway"
+SITL_LAYOUT, SITL_RATE = "ardupilot-quadplus", 200.0
+
+
+def sitl_rows(cands: Sequence[Candidate]) -> list[str]:
+    """The recorded ArduCopter SITL vibration set at 200 Hz (as benches/sitl_flyaway.py score:
+    CineGo preset, calibrated on the shared SITL nominal-aggressive-1 flight only), one line
+    per (flight, candidate): the first warning and whether it came before the flyaway label."""
+    cal = load_flight_file(FlightSpec(path=str(SITL_NOMINAL)))
+    flights = [fl for spec in find_flights(SITL_MANIFEST, SITL_DATA)
+               for fl in load_flight_file(spec)]  # fmt: skip
+    doc = json.loads(SITL_MANIFEST.read_text(encoding="utf-8"))
+    meta = {Path(f["file"]).name: f for f in doc["flights"]}
+    lines = ["| flight | outcome (manifest) | onset, s | flyaway label, s | "
+             + " | ".join(f"{c.label}: first warning before; after the onset, s" for c in cands)
+             + " |",
+             "|---|---|---|---|" + "---|" * len(cands)]  # fmt: skip
+    warns: dict[str, list[list[float]]] = {}
+    for c in cands:
+        parts = [component_profile(k, "cinego", cal, layout=SITL_LAYOUT, rate_hz=SITL_RATE)
+                 for k in c.components]  # fmt: skip
+        prof = compose(parts, c, "sitl", SITL_RATE / 500.0)
+        print(f"sitl {c.key}: {prof.signals} windows {prof.detector_windows}", flush=True)
+        for fl in flights:
+            w = cascade_warnings(run_stream(fl.log, prof))
+            warns.setdefault(fl.name, []).append(sorted(float(t) for t in w.t_onset))
+    # per candidate: flyaways warned in [onset, label), flights warned before the onset, other
+    # flights warned after the onset
+    summary = {c.key: [0, 0, 0] for c in cands}
+    n_fly = 0
+    for fl in flights:
+        m = meta[Path(fl.name).name]
+        fly_t, onset = fl.labels.flyaway_time_s, fl.labels.manoeuvre_start_s
+        assert onset is not None
+        n_fly += fly_t is not None
+        cells = []
+        for c, ts in zip(cands, warns[fl.name], strict=True):
+            pre = [t for t in ts if t < onset]
+            post = [t for t in ts if t >= onset]
+            cell = f"{pre[0]:.2f}" if pre else "–"
+            summary[c.key][1] += bool(pre)
+            if post and fly_t is not None and post[0] < fly_t:
+                summary[c.key][0] += 1
+                cell += f"; {post[0]:.2f} ({fly_t - post[0]:.2f} s before)"
+            elif post:
+                summary[c.key][2] += fly_t is None
+                cell += f"; {post[0]:.2f}"
+            else:
+                cell += "; –"
+            cells.append(cell)
+        lines.append(f"| {Path(fl.name).stem} | {m['outcome']} | {onset:.2f} "
+                     f"| {_f(fly_t)} | " + " | ".join(cells) + " |")  # fmt: skip
+    n_other = len(flights) - n_fly
+    lines += ["", "| candidate | flyaways: a warning in [onset, label) | flights with a warning "
+              "before the onset (vibration-free flight: false alarms) | non-flyaway flights with "
+              "a warning after the onset |", "|---|---|---|---|"]  # fmt: skip
+    for c in cands:
+        det, pre_n, other = summary[c.key]
+        lines.append(f"| {c.label} | {det}/{n_fly} | {pre_n}/{len(flights)} | {other}/{n_other} |")
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path("/tmp/cbefore-study"))
     ap.add_argument("--work", type=Path, default=Path("/tmp/flyprof"))
     ap.add_argument("--out", type=Path, default=REPO / "docs/results/flyaway_profile.md")
     ap.add_argument("--only", default="", help="comma-separated candidate keys (debug)")
+    ap.add_argument("--no-sitl", action="store_true", help="skip the SITL vibration set")
     args = ap.parse_args(argv)
     args.work.mkdir(parents=True, exist_ok=True)
     prof_dir = args.out.with_suffix("")
@@ -286,14 +363,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     for cand in cands:
         for plat in PLATFORMS:
             held[(cand.key, plat, plat)] = score(profiles[(plat, cand.key)], sets[plat]["held"])[0]
-    for cand in {REF: None, best.key: None}:
+    for key in (REF, best.key):
         for src, dst in (PLATFORMS, PLATFORMS[::-1]):
-            held[(cand, src, dst)] = score(profiles[(src, cand)], sets[dst]["held"])[0]
+            held[(key, src, dst)] = score(profiles[(src, key)], sets[dst]["held"])[0]
     for plat in PLATFORMS:
         for key in (REF, best.key):
             path = prof_dir / f"{plat}_{key}.json"
             path.write_text(profiles[(plat, key)].to_json() + "\n", encoding="utf-8")
-    md = render(cands, best, select, held, sets)
+    by_key = {c.key: c for c in cands}
+    sitl = [] if args.no_sitl else sitl_rows([by_key[REF], best])
+    md = render(cands, best, select, held, sets, sitl)
     args.out.write_text(md, encoding="utf-8")
     print(md)
     return 0
@@ -301,7 +380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[MethodSummary]],
            held: dict[tuple[str, str, str], MethodSummary],
-           sets: dict[str, dict[str, list[LoadedFlight]]]) -> str:  # fmt: skip
+           sets: dict[str, dict[str, list[LoadedFlight]]], sitl: Sequence[str]) -> str:  # fmt: skip
     n = {p: {k: len(v) for k, v in sets[p].items()} for p in PLATFORMS}
     lines = [
         "# Flyaways without flyaway data: a profile with a lag-1-sample AR(2) pair (issue 17)",
@@ -316,10 +395,13 @@ def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[M
         "reference) and selected on yaw-LOC and nominal flights only (`select`, seeds 2000..). "
         "No flyaway flight is read before the held-out rows.",
         "",
-        f"Flights per platform: " + "; ".join(
+        "Flights per platform: "
+        + "; ".join(
             f"{p}: cal {n[p]['cal']}, select {n[p]['select']}, held out {n[p]['held']} "
             f"(eval seeds 0..: 50 yaw-LOC, 24 nominal, 4 flyaways; plus flyaway seeds "
-            f"{FLY_SEED_START}..{FLY_SEED_START + FLY_N - 1})" for p in PLATFORMS),
+            f"{FLY_SEED_START}..{FLY_SEED_START + FLY_N - 1})"
+            for p in PLATFORMS
+        ),
         "",
         "Stacking is eq. 7's mean of the per-signal posteriors, so in a four-signal profile one "
         "pair alone at posterior ~1 gives ~0.5: the mixed profiles use lambda <= 0.5.",
@@ -354,6 +436,16 @@ def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[M
     for key in (REF, best.key):
         lab = next(c.label for c in cands if c.key == key)
         lines.append(f"| {lab} | {goals_met([held[(key, p, p)] for p in PLATFORMS])} |")
+    if sitl:
+        lines += ["", "## ArduCopter SITL vibration set (200 Hz)", "",
+                  "The recorded flights of `data/sitl-flyaway/` "
+                  "(docs/results/sitl_flyaway_manifest.json, labels there; seeds 1 and 2 both "
+                  "shown, nothing was tuned on them), the two profiles above rebuilt at 200 Hz "
+                  "with the CineGo preset and layout ardupilot-quadplus, calibrated on the shared "
+                  "SITL nominal-aggressive-1 flight only (as `benches/sitl_flyaway.py score`). "
+                  "Windows keep their durations; the lag-1 component keeps one sample (5 ms at "
+                  "200 Hz, resolving up to 100 Hz; the vibration is 165-1020 Hz, so what it sees "
+                  "is aliased or the controller's response).", "", *sitl]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
