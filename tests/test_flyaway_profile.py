@@ -69,7 +69,9 @@ def test_composed_profile_is_its_components(bench: ModuleType, flights: list[Loa
     np.testing.assert_allclose(wp[ok, -1], post.reshape(len(wp), 4, -1)[ok, :, -1].mean(axis=1))
 
 
-def test_lag_one_component_keeps_one_sample_at_200_hz(bench: ModuleType, flights: list[LoadedFlight]) -> None:
+def test_lag_one_component_keeps_one_sample_at_200_hz(
+    bench: ModuleType, flights: list[LoadedFlight]
+) -> None:
     cal = [fl for fl in flights if fl.category == "nominal"]
     prof = bench.component_profile(bench.L1["l1w125m25"], "cinego", cal, rate_hz=200.0)
     assert [i["lag"] for i in prof.indicators] == [1, 1]
