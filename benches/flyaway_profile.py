@@ -216,6 +216,51 @@ def ensure_fly(work: Path, plat: str) -> Path:
     return d
 
 
+def notes(best: Candidate, rows: dict[tuple[str, str], list[FlightOutcome]],
+          sets: dict[str, dict[str, list[LoadedFlight]]]) -> list[str]:  # fmt: skip
+    """Findings; the facts that the tables do not show directly are computed here."""
+
+    def warned(key: str, plat: str) -> tuple[set[str], set[str]]:
+        rr = rows[(key, plat)]
+        return ({r.flight for r in rr if r.outcome == "SysID_FP"},
+                {r.flight for r in rr if r.outcome == "TP"})  # fmt: skip
+
+    same = [warned(REF, p) == warned(best.key, p) for p in PLATFORMS]
+    crash_only = {p: sum(fl.category == "flyaway" and fl.labels.flyaway_time_s is None
+                         for fl in sets[p]["held"]) for p in PLATFORMS}  # fmt: skip
+    return [
+        "* **The lag-1 pair sees the flyaways and nothing else.** Alone it warns on no yaw-LOC "
+        "and no nominal flight and before every held-out flyaway; the 10 ms pair alone (issue "
+        "12's AR(2) profile) misses every flyaway. Stacked at about half the lambda, either "
+        "pair can warn: the yaw-LOC and nominal outcomes of the selected profile are "
+        + (
+            "the same flights as the reference's on both platforms (same TPs, same SysID FPs)"
+            if all(same)
+            else "NOT the same flights as the reference's on "
+            + ", ".join(p for p, ok in zip(PLATFORMS, same, strict=True) if not ok)
+        )
+        + ", and the flyaways are added. At lambda 0.5 the stack needs both pairs together "
+        "and misses nearly everything.",
+        "* **Selection cannot tell the lag-1 variants apart**: on `select` (yaw-LOC and "
+        "nominal only) the lag-1 posteriors stay near 0, so the window (0.5 / 1.25 s) and "
+        "detrend (MA 25 / 50) of that pair give identical rows; the tie goes to the first "
+        "listed (1.25 s, the flyaway study's window). Held out they differ only in the "
+        "flyaway lead, by about 0.1 s.",
+        "* **Not met: issue 12's SysID FP on CineGo.** 7/24 held-out CineGo nominal flights "
+        "warn, with and without the lag-1 pair: they come from the 10 ms pair, whose `select` "
+        "score (1/19) did not predict it. The flyaway part does not depend on which yaw-LOC "
+        "component issue 12 ends up recommending; re-run with that one (`A10`) to check.",
+        "* **Flyaway-scenario flights that crash before climbing 3 m** (no flyaway label: "
+        + ", ".join(f"{p} {crash_only[p]}" for p in PLATFORMS)
+        + " of 20) count with their crash (LOC label) as the event to warn before; the other "
+        "flyaways with their flyaway label. `cbefore evaluate` raises on such a flight "
+        "(`classify`: a flyaway flight needs flyaway_time_s), hence this bench scores with "
+        "the same functions directly.",
+        "* n is small (20 flyaways, 24 nominal, 50 yaw-LOC per platform, one simulator): "
+        "20/20 bounds the held-out miss rate only loosely (one-sided 95 % upper bound ~14 %).",
+    ]
+
+
 def _f(x: float | None, d: int = 2) -> str:
     return "–" if x is None else f"{x:.{d}f}"
 
@@ -360,9 +405,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     best = ranked[0]
     print(f"selected: {best.key} ({best.label})", flush=True)
     held: dict[tuple[str, str, str], MethodSummary] = {}
+    rows: dict[tuple[str, str], list[FlightOutcome]] = {}
     for cand in cands:
         for plat in PLATFORMS:
-            held[(cand.key, plat, plat)] = score(profiles[(plat, cand.key)], sets[plat]["held"])[0]
+            summ, rows[(cand.key, plat)] = score(profiles[(plat, cand.key)], sets[plat]["held"])
+            held[(cand.key, plat, plat)] = summ
     for key in (REF, best.key):
         for src, dst in (PLATFORMS, PLATFORMS[::-1]):
             held[(key, src, dst)] = score(profiles[(src, key)], sets[dst]["held"])[0]
@@ -372,7 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             path.write_text(profiles[(plat, key)].to_json() + "\n", encoding="utf-8")
     by_key = {c.key: c for c in cands}
     sitl = [] if args.no_sitl else sitl_rows([by_key[REF], best])
-    md = render(cands, best, select, held, sets, sitl)
+    md = render(cands, best, select, held, sets, sitl, notes(best, rows, sets))
     args.out.write_text(md, encoding="utf-8")
     print(md)
     return 0
@@ -380,7 +427,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[MethodSummary]],
            held: dict[tuple[str, str, str], MethodSummary],
-           sets: dict[str, dict[str, list[LoadedFlight]]], sitl: Sequence[str]) -> str:  # fmt: skip
+           sets: dict[str, dict[str, list[LoadedFlight]]], sitl: Sequence[str],
+           how: Sequence[str]) -> str:  # fmt: skip
     n = {p: {k: len(v) for k, v in sets[p].items()} for p in PLATFORMS}
     lines = [
         "# Flyaways without flyaway data: a profile with a lag-1-sample AR(2) pair (issue 17)",
@@ -436,6 +484,7 @@ def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[M
     for key in (REF, best.key):
         lab = next(c.label for c in cands if c.key == key)
         lines.append(f"| {lab} | {goals_met([held[(key, p, p)] for p in PLATFORMS])} |")
+    lines += ["", "## How to read this", "", *how]
     if sitl:
         lines += ["", "## ArduCopter SITL vibration set (200 Hz)", "",
                   "The recorded flights of `data/sitl-flyaway/` "
