@@ -248,8 +248,10 @@ def notes(best: Candidate, rows: dict[tuple[str, str], list[FlightOutcome]],
         "flyaway lead, by about 0.1 s.",
         "* **Not met: issue 12's SysID FP on CineGo.** 7/24 held-out CineGo nominal flights "
         "warn, with and without the lag-1 pair: they come from the 10 ms pair, whose `select` "
-        "score (1/19) did not predict it. The flyaway part does not depend on which yaw-LOC "
-        "component issue 12 ends up recommending; re-run with that one (`A10`) to check.",
+        "score (1/19) did not predict it. The flyaway part should carry over to whichever yaw-LOC "
+        "pair issue 12 ends up recommending (the lag-1 pair alone carries the flyaways; "
+        "with the lag-1 posteriors near 0, the yaw pair warns where it would alone at twice "
+        "the lambda, 0.90 for 0.45); re-run with that one (`A10`) to check.",
         "* **Flyaway-scenario flights that crash before climbing 3 m** (no flyaway label: "
         + ", ".join(f"{p} {crash_only[p]}" for p in PLATFORMS)
         + " of 20) count with their crash (LOC label) as the event to warn before; the other "
@@ -258,6 +260,12 @@ def notes(best: Candidate, rows: dict[tuple[str, str], list[FlightOutcome]],
         "the same functions directly.",
         "* n is small (20 flyaways, 24 nominal, 50 yaw-LOC per platform, one simulator): "
         "20/20 bounds the held-out miss rate only loosely (one-sided 95 % upper bound ~14 %).",
+        "* **Reproduce a row with the CLI** (the eval part; the 16 extra flyaways are "
+        "`cbefore dataset -o DIR --platform P --loc 0 --nominal 0 --flyaway 16 --seed-start "
+        "4 --format csv`): `cbefore evaluate /tmp/cbefore-study/cinego/eval --profile "
+        f"selected=docs/results/flyaway_profile/cinego_{best.key}.json --profile "
+        "ref=docs/results/flyaway_profile/cinego_ref10.json` (TP, SysID FP and the 4 eval "
+        "flyaways as above).",
     ]
 
 
@@ -494,7 +502,13 @@ def render(cands: Sequence[Candidate], best: Candidate, select: dict[str, list[M
                   "SITL nominal-aggressive-1 flight only (as `benches/sitl_flyaway.py score`). "
                   "Windows keep their durations; the lag-1 component keeps one sample (5 ms at "
                   "200 Hz, resolving up to 100 Hz; the vibration is 165-1020 Hz, so what it sees "
-                  "is aliased or the controller's response).", "", *sitl]  # fmt: skip
+                  "is aliased or the controller's response).", "", *sitl, "",
+                  "A negative result on this set: at 200 Hz, calibrated on the one aggressive "
+                  "SITL nominal flight, both AR(2) profiles warn before the vibration onset on "
+                  "(nearly) every recording, so a warning after the onset carries little; the "
+                  "lag-1 pair adds warnings in [onset, label) on some flyaways and on some "
+                  "non-flyaway flights alike (table). The AC1 profiles of "
+                  "docs/results/sitl_flyaway.md remain the SITL flyaway rows."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
