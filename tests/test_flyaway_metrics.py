@@ -61,3 +61,39 @@ def test_no_detection_gives_no_lead() -> None:
     s = summarise([_fly("E", [])], "m")
     assert s.flyaway_lead_median_s is None
     assert table_markdown([s]).splitlines()[2].endswith("| 0/1 (0) | – |")
+
+
+@pytest.mark.parametrize(
+    ("loc", "flyaway", "want"),
+    [
+        (None, 12.0, "flyaway"),  # climbed away
+        (8.0, None, "loc"),  # crashed before climbing away: LOC is the event to warn before
+        (8.0, 12.0, "flyaway"),  # climbed away, then crashed
+        (None, None, "nominal"),  # reached neither label
+    ],
+)
+def test_flyaway_scenario_category_follows_its_labels(
+    loc: float | None, flyaway: float | None, want: str
+) -> None:
+    from cbefore.evaluation.dataset import category_of
+    from cbefore.labels import FlightLabels
+
+    labels = FlightLabels(
+        loc_time_s=loc,
+        manoeuvre_start_s=5.0,
+        scenario="flyaway",
+        source="sidecar",
+        flyaway_time_s=flyaway,
+    )
+    assert category_of(labels) == want
+    # and the outcome is computed, not refused (evaluate raised ValueError on the crash case)
+    out = classify(
+        flight="x",
+        method="m",
+        category=want,
+        warnings=Warnings.of([6.0]),
+        loc_time_s=loc,
+        flyaway_time_s=flyaway,
+        manoeuvre_start_s=5.0,
+    )
+    assert out.outcome

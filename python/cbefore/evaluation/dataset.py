@@ -70,9 +70,12 @@ class LoadedFlight:
 
 
 def category_of(labels: FlightLabels) -> str:
-    """``flyaway`` (scenario flyaway or a flyaway label), ``loc`` (a LOC label), else
-    ``nominal``."""
-    if labels.scenario == "flyaway" or labels.flyaway_time_s is not None:
+    """``flyaway`` (a flyaway label), ``loc`` (a LOC label), else ``nominal``.
+
+    The labels decide, not the scenario's name: a flyaway-scenario flight that crashes before it
+    climbs away has only a LOC label, and LOC is then the event to warn before; one that never
+    reaches either label is a nominal flight."""
+    if labels.flyaway_time_s is not None:
         return "flyaway"
     if labels.loc_time_s is not None:
         return "loc"
