@@ -211,6 +211,33 @@ def _section(out: Path, stem: str, title: str) -> list[str]:
     return lines
 
 
+#: Result pages made by other commands, linked from the README (those that exist).
+OTHER_PAGES: tuple[tuple[str, str, str], ...] = (
+    (
+        "flyaway_profile.md",
+        "simulated flyaways held out (20 per platform) with a profile calibrated on yaw-LOC "
+        "and nominal flights only, next to the recommended profile",
+        "python benches/flyaway_profile.py",
+    ),
+    (
+        "sitl_flyaway.md",
+        "ArduCopter SITL vibration flyaways (12 recorded flights, label: 3 m above the "
+        "commanded altitude)",
+        "python benches/sitl_flyaway.py",
+    ),
+    (
+        "sitl_live.md",
+        "the real daemon against ArduCopter and PX4 SITL: lead per crash recipe, false gaps",
+        "python benches/sitl_live.py --runs 3 --px4-runs 3",
+    ),
+    (
+        "sitl_protect.md",
+        "--protect on ArduCopter SITL: crash yes/no per recipe without and with protection",
+        "python benches/sitl_protect.py",
+    ),
+)
+
+
 def write_readme(out: Path, commands: list[str]) -> None:
     """docs/results/README.md: tables, notes (notes.md, written by hand) and the commands."""
     lines = [
@@ -244,6 +271,12 @@ def write_readme(out: Path, commands: list[str]) -> None:
             "[ar2_explore.md](ar2_explore.md) (`python benches/ar2_explore.py`).",
             "",
         ]
+    pages = [
+        (page, text, cmd) for page, text, cmd in OTHER_PAGES if (out / page.split("#")[0]).exists()
+    ]
+    if pages:
+        lines += ["## Other result pages", "", "| page | what | command |", "|---|---|---|"]
+        lines += [f"| [{p}]({p}) | {t} | `{c}` |" for p, t, c in pages] + [""]
     figs = sorted(p.name for p in out.glob("*.png"))
     if figs:
         lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
