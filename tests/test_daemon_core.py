@@ -93,11 +93,15 @@ def test_statustext_limiter_dedupe_burst_latest_wins() -> None:
 
 def test_state_messages_fit_statustext() -> None:
     for state in (*cbefore.STATE_NAMES, "waiting"):
-        for reason in (None, "gap", "too_slow", "no_telemetry", "link_lost"):
+        for reason in (None, *cbefore.REASON_NAMES, "no_telemetry", "link_lost"):
             sev, text, key = state_message(state, reason, 12345.678, 199.7, 450.0)
             assert len(text) <= 50 and text.startswith("cbefore:") and 0 <= sev <= 7 and key
     assert state_message("forecast", dt_loc_s=0.4213) == (4, "cbefore: LOC in 0.42s", "forecast")
     assert state_message("loc")[0] == 2
+    # every reason a degraded state can carry has its own text: none is a "telemetry gap"
+    degraded = {r: state_message("degraded", r)[1] for r in cbefore.REASON_NAMES if r != "none"}
+    assert [r for r, t in degraded.items() if "gap" in t] == ["gap"], degraded
+    assert len(set(degraded.values())) == len(degraded), degraded
     assert state_message("degraded", "too_slow", None, 200.0, 450.0)[1] == (
         "cbefore: ESC 200Hz < 450Hz needed"
     )

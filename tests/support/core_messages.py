@@ -11,10 +11,10 @@ from collections.abc import Callable
 from typing import Any
 
 import cbefore
-from cbefore.daemon import DaemonConfig, DaemonCore, Event
+from cbefore.daemon import DaemonConfig, DaemonCore, Event, StatusText
 from cbefore.sources.mavlink import load_dialect
 
-__all__ = ["CoreMessages", "core_with_vehicle", "drive", "state_changes"]
+__all__ = ["CoreMessages", "core_with_vehicle", "drive", "feed_tlog", "state_changes", "texts"]
 
 
 class CoreMessages:
@@ -92,3 +92,35 @@ def state_changes(actions: list[tuple[float, Any]]) -> list[tuple[float, str, st
         for now, a in actions
         if isinstance(a, Event) and a.record["event"] == "state"
     ]
+
+
+def feed_tlog(
+    profile: cbefore.Profile, path: Any, config: DaemonConfig | None = None, tick_s: float = 0.01
+) -> list[tuple[float, Any]]:
+    """Feeds a recorded tlog (e.g. a real SITL flight) to a fresh core, every message at its
+    recorded receive time (the tlog stamp) as local time, the timer every ``tick_s``; returns
+    (local time, action) pairs."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out: list[tuple[float, Any]] = []
+    core: DaemonCore | None = None
+    next_tick = 0.0
+    try:
+        while (msg := conn.recv_match()) is not None:
+            now = float(msg._timestamp)
+            if core is None:
+                core = DaemonCore(profile, config or DaemonConfig(), now=now)
+                next_tick = now
+            while next_tick <= now:
+                out += [(next_tick, a) for a in core.on_timer(next_tick)]
+                next_tick += tick_s
+            out += [(now, a) for a in core.on_message(msg, now)]
+    finally:
+        conn.close()
+    return out
+
+
+def texts(actions: list[tuple[float, Any]]) -> list[tuple[float, int, str]]:
+    """(local time, severity, text) of the STATUSTEXTs among ``actions``."""
+    return [(now, a.severity, a.text) for now, a in actions if isinstance(a, StatusText)]

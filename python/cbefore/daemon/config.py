@@ -42,6 +42,10 @@ _RANGES: dict[str, tuple[float, float, str, str]] = {
     "statustext_burst": (1.0, 100.0, "messages", ""),
     "statustext_refill_s": (0.0, 3600.0, "s", ""),
     "statustext_dedupe_s": (0.0, 3600.0, "s", "0 turns de-duplication off"),
+    "flat_notice_s": (0.0, 3600.0, "s", ""),
+    "flat_exit_s": (0.0, 60.0, "s", ""),
+    "stopped_notice_s": (0.0, 3600.0, "s", ""),
+    "warning_repeat_s": (1.0, 3600.0, "s", "a bounded rate: at most one repeat a second"),
 }
 
 
@@ -95,6 +99,17 @@ class DaemonConfig:
     statustext_refill_s: float = 2.0
     #: The same STATUSTEXT again within this long is dropped, [0, 3600] s.
     statustext_dedupe_s: float = 2.0
+    #: A flat-signal spell (quantised rpm, :mod:`cbefore.daemon.shown`) gets its STATUSTEXT
+    #: once it lasted this long, (0, 3600] s.
+    flat_notice_s: float = 1.0
+    #: Rotors stopped while armed gets its STATUSTEXT once it lasted this long, (0, 3600] s
+    #: (ArduPilot reports rpm 0 for about a second after arming).
+    stopped_notice_s: float = 3.0
+    #: A flat-signal spell ends only after this long without a flat sample, (0, 60] s.
+    flat_exit_s: float = 1.0
+    #: A lasting LOC, forecast or rotors-stopped state is announced again this often,
+    #: [1, 3600] s.
+    warning_repeat_s: float = 5.0
     #: Send HEARTBEAT before any vehicle is found. Needed on links where the other end learns
     #: our address from what we send (``udpout``); elsewhere the daemon stays silent until it
     #: knows the vehicle's system id, which its messages then carry.

@@ -9,7 +9,8 @@ local time onto it (:class:`~cbefore.daemon.clock.SenderTimer`), so no clock is 
 
 It puts together the pieces of the package: :mod:`~cbefore.daemon.vehicle` (which HEARTBEAT is
 the autopilot), :mod:`~cbefore.daemon.requester` (stream requests and ACKs),
-:mod:`~cbefore.daemon.limiter` (STATUSTEXT rate), :mod:`~cbefore.daemon.texts` (what is said),
+:mod:`~cbefore.daemon.shown` (when it is said: holds, repeats, the STATUSTEXT limiter),
+:mod:`~cbefore.daemon.texts` (what is said),
 :mod:`~cbefore.daemon.states` (state codes on the wire) and :mod:`~cbefore.daemon.config`.
 """
 
@@ -24,11 +25,12 @@ from cbefore.daemon.actions import Action, Event, Heartbeat, NamedValue, Notice,
 from cbefore.daemon.clock import AutopilotClock, SenderTimer
 from cbefore.daemon.config import DaemonConfig
 from cbefore.daemon.events import finite, state_record
-from cbefore.daemon.limiter import StatusTextLimiter
 from cbefore.daemon.requester import StreamRequester
+from cbefore.daemon.shown import Announcer
 from cbefore.daemon.states import check_wire_codes, heartbeat_status, named_values, state_code
 from cbefore.daemon.texts import no_esc_notice, rate_notice, refused_notice, state_message
 from cbefore.daemon.vehicle import Vehicle, VehicleFinder
+from cbefore.events import StateEventBuilder
 from cbefore.sources.mavlink import EscAssembler
 
 __all__ = ["DaemonCore"]
@@ -45,6 +47,7 @@ _COUNTERS = (
     "gaps_by_timer",
     "acks",
     "link_losses",
+    "repeats",
 )
 _ESC_TYPES = frozenset(
     {"ESC_STATUS", "ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8", "ESC_TELEMETRY_9_TO_12"}
@@ -59,13 +62,13 @@ class DaemonCore:
         self.profile = profile
         self.config = config
         self.stream = cbefore.StreamMonitor(profile, max_gap_s=config.max_gap_s)
+        self.events = StateEventBuilder(profile)
+        self.announcer = Announcer(config)
+        self.limiter = self.announcer.limiter
         self.n_motors = profile.layout.motor_count
         self.assembler = EscAssembler(self.n_motors)
         self.timer = SenderTimer()
         self.autopilot_clock = AutopilotClock()
-        self.limiter = StatusTextLimiter(
-            config.statustext_burst, config.statustext_refill_s, config.statustext_dedupe_s
-        )
         self.finder = VehicleFinder(self.n_motors, profile.layout.name)
         self.vehicle: Vehicle | None = None
         self.requester: StreamRequester | None = None
@@ -279,41 +282,38 @@ class DaemonCore:
         if results:
             self.last_result = results[-1]
             # a state change inside a burst is announced too
-            for r in results[:-1]:
-                if r.state != self.state and not self._overlay():
-                    self._set_state(r.state, None, now, out, r)
+            # a state change inside a burst is announced too (unless the input overrides)
+            if self.stream.health == "ok" and not self.link_lost:
+                for r in results[:-1]:
+                    self._show((r.state, r.reason), now, out, r)
         self._update_state(now, out)
 
-    def _overlay(self) -> tuple[str, str | None] | None:
-        """A degraded reason that overrides the monitor's own state, if any."""
-        if self.link_lost:
-            return ("degraded", "link_lost")
-        h = self.stream.health
-        if h in ("too_slow", "gap"):
-            return ("degraded", h)
-        return None
-
     def _derive(self, now: float) -> tuple[str, str | None]:
+        """The daemon's (state, reason) before the flat hold: the link and the vehicle, then
+        the stream's status (the monitor's, or degraded with the input's reason: gap, too
+        slow, invalid input)."""
         if self.vehicle is None:
             return ("waiting", None)
-        ov = self._overlay()
-        if ov is not None:
-            return ov
+        if self.link_lost:
+            return ("degraded", "link_lost")
         if not self.ever_esc:
             found = self.vehicle_found_at if self.vehicle_found_at is not None else now
             if now - found > self.config.no_esc_warn_s:
                 return ("degraded", "no_telemetry")
-            return ("waiting", None)
-        if self.last_result is None:
-            return ("inactive", None)
-        return (self.last_result.state, None)
+            return ("waiting", "no_data")
+        state, reason = self.stream.status
+        return (state, reason)
+
+    def _show(self, raw: tuple[str, str | None], now: float, out: list[Action], r: Any) -> None:
+        state, reason = self.announcer.flat_hold.filter((self.state, self.reason), raw, now)
+        if state != self.state or reason != self.reason:
+            self._set_state(state, reason, now, out, r)
 
     def _update_state(self, now: float, out: list[Action]) -> None:
-        state, reason = self._derive(now)
-        if state != self.state or (state == "degraded" and reason != self.reason):
-            self._set_state(state, reason, now, out, self.last_result)
+        self._show(self._derive(now), now, out, self.last_result)
+        self._announce_lasting(now, out)
         limiting = self.stream.limiting_rate_hz
-        if state == "degraded" and reason == "too_slow":
+        if self.state == "degraded" and self.reason == "too_slow":
             if not self._rate_reported and limiting is not None:
                 self._rate_reported = True
                 req, long = self.stream.required_rate_hz, self.stream.measured_rate_hz
@@ -337,11 +337,12 @@ class DaemonCore:
         sev, text, key = state_message(
             state, reason, dt, self.stream.limiting_rate_hz, self.stream.required_rate_hz
         )
-        st = self.limiter.submit(now, key, StatusText(sev, text))
+        st = self.announcer.changed(reason, (sev, text, key), now)
         if st is not None:
             out.append(st)
         t = self.autopilot_clock.autopilot_time(r.t if r is not None else self.timer.now(now))
         rec = state_record(
+            self.events,
             state=state,
             prev=prev,
             reason=reason,
@@ -358,6 +359,16 @@ class DaemonCore:
         out.append(Event(rec))
         detail = f" ({reason})" if reason else ""
         out.append(Notice(f"state {prev} -> {state}{detail}: {text}"))
+
+    def _announce_lasting(self, now: float, out: list[Action]) -> None:
+        r = self.last_result
+        dt = r.dt_loc_s if r is not None and self.state in ("forecast", "loc") else None
+        st, rec = self.announcer.lasting(self.state, self.reason, dt, now)
+        if st is not None:
+            out.append(st)
+        if rec is not None:
+            self.counters["repeats"] += 1
+            out.append(Event(rec))
 
     def _no_esc_check(self, now: float, out: list[Action]) -> None:
         v = self.vehicle

@@ -1,9 +1,11 @@
 """The daemon's JSONL event log: one JSON object per line, flushed per line.
 
 Lines have an ``event`` key: ``start``, ``vehicle`` (autopilot identified), ``ack``
-(COMMAND_ACK of a stream request), ``link`` (lost/restored), ``state`` (a state change, with
-``dt_loc``, per-window probabilities, per-signal posteriors, EWS, health) and ``summary``
-(counters and latency at exit). Non-finite numbers are written as ``null``, so every line is
+(COMMAND_ACK of a stream request), ``link`` (lost/restored), ``state`` (a state change: the
+record of :class:`cbefore.events.StateEventBuilder`, one schema with replay's ``--events``, plus
+the daemon's clocks and the alert sent), ``repeat`` (a lasting warning announced again),
+``param``/``protect`` (parameter changes seen and protective actions, :mod:`cbefore.daemon.protect`)
+and ``summary`` (counters and latency at exit). Non-finite numbers are written as ``null``, so every line is
 strict JSON.
 
 Clocks of a ``state`` line: ``t`` is the autopilot's own clock (seconds as it stamps its
@@ -26,6 +28,7 @@ from typing import IO, TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import cbefore
     from cbefore.daemon.actions import StatusText
+    from cbefore.events import StateEventBuilder
 
 __all__ = ["EventLog", "finite", "finite_list", "state_record"]
 
@@ -44,6 +47,7 @@ def finite_list(xs: list[float]) -> list[float | None]:
 
 
 def state_record(
+    builder: StateEventBuilder,
     *,
     state: str,
     prev: str,
@@ -58,31 +62,37 @@ def state_record(
     severity: int,
     alert: StatusText | None,
 ) -> dict[str, Any]:
-    """The ``state`` line of a change to ``state`` (docs/deployment.md lists the fields):
-    ``result`` is the monitor's step that caused it (None for a change the daemon decided: gap
-    timer, link lost, no telemetry), ``severity`` that of its STATUSTEXT, ``alert`` the STATUSTEXT
-    sent (None when rate-limited)."""
-    r = result
-    return {
-        "event": "state",
-        "t": finite(t),
+    """The ``state`` line of a change to ``state``: the shared record of
+    :class:`cbefore.events.StateEventBuilder` (the schema replay's ``--events`` writes) with the
+    daemon's fields added (docs/deployment.md lists them). ``result`` is the monitor's step that
+    caused it (None for a change the daemon decided: gap timer, link lost, no telemetry; its
+    numbers are then null), ``severity`` that of its STATUSTEXT, ``alert`` the STATUSTEXT sent
+    (None when rate-limited or held back)."""
+    extra = {
         "mono": mono,
         "recv_mono": recv_mono,
         "esc_time_us": esc_time_us,
-        "state": state,
-        "prev": prev,
-        "reason": reason,
-        "dt_loc": finite(dt_loc),
-        "window_probability": finite_list(r.window_probability) if r is not None else None,
-        "posterior": [finite_list(p) for p in r.posterior] if r is not None else None,
-        "ews": finite_list(r.ews) if r is not None else None,
-        "sample": r.sample if r is not None else None,
-        "health": stream.health,
+        "sample": result.sample if result is not None else None,
         "rate_hz": finite(stream.measured_rate_hz),
         "recent_rate_hz": finite(stream.recent_rate_hz),
         "alert": alert.text if alert is not None else None,
         "severity": severity,
     }
+    n_sig, n_win = len(builder.signals), len(builder.windows)
+    r = result
+    nan_w = [math.nan] * n_win
+    return builder.record(
+        t=math.nan if t is None else t,
+        state=state,
+        reason=reason,
+        prev=prev,
+        dt_loc_s=dt_loc,
+        window_probability=r.window_probability if r is not None else nan_w,
+        posterior=r.posterior if r is not None else [nan_w] * n_sig,
+        ews=r.ews if r is not None else [math.nan] * n_sig,
+        health=stream.health,
+        extra=extra,
+    )
 
 
 def _clean(x: Any) -> Any:

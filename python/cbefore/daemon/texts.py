@@ -11,11 +11,45 @@ import math
 
 from cbefore import mavlink_ids as mav
 
-__all__ = ["no_esc_notice", "rate_notice", "refused_notice", "state_message"]
+__all__ = [
+    "no_esc_notice",
+    "rate_notice",
+    "refused_notice",
+    "repeat_message",
+    "state_message",
+]
 
 
 def _fmt_hz(x: float | None) -> str:
     return "?" if x is None else f"{x:.0f}"
+
+
+#: The STATUSTEXT (severity, text) of a state's reason, where the reason changes what is said.
+#: Every core reason (``cbefore.REASON_NAMES``) that a state can carry has its own true text;
+#: ``link_lost`` and ``no_telemetry`` are the daemon's own reasons. Texts are <= 50 characters.
+_REASON_TEXTS: dict[str, tuple[int, str]] = {
+    "gap": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: telemetry gap"),
+    "link_lost": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: link lost"),
+    "no_telemetry": (mav.MAV_SEVERITY_WARNING, "cbefore: no ESC telemetry, waiting"),
+    "invalid_input": (mav.MAV_SEVERITY_WARNING, "cbefore: rpm unusable (<0/NaN): NOT monitored"),
+    "non_finite_input": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: non-finite rpm"),
+    "flat_signal": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: flat/quantised rpm"),
+    "detector_lost": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: detector has no output"),
+    "rotors_stopped": (
+        mav.MAV_SEVERITY_WARNING,
+        "cbefore: rotors stopped while armed: NOT monitored",
+    ),
+}
+_WARMING_UP_TEXTS = {
+    "flat_signal": "cbefore: warming up (flat/quantised rpm)",
+    "non_finite_input": "cbefore: warming up (non-finite rpm)",
+}
+_INACTIVE_TEXTS = {
+    "disarmed": "cbefore: inactive (disarmed)",
+    "idle": "cbefore: inactive (idle)",
+    "settling": "cbefore: inactive (settling)",
+    "no_data": "cbefore: inactive (no data yet)",
+}
 
 
 def state_message(
@@ -25,29 +59,49 @@ def state_message(
     measured_hz: float | None = None,
     required_hz: float | None = None,
 ) -> tuple[int, str, str]:
-    """(severity, text, de-duplication key) of the STATUSTEXT announcing ``state``."""
+    """(severity, text, de-duplication key) of the STATUSTEXT announcing ``state`` with its
+    ``reason`` (a core reason name, the daemon's ``link_lost``/``no_telemetry``, or None)."""
     if state == "loc":
         return mav.MAV_SEVERITY_CRITICAL, "cbefore: LOC now", "loc"
     if state == "forecast":
         dt = f"{dt_loc_s:.2f}s" if dt_loc_s is not None and math.isfinite(dt_loc_s) else "?"
         return mav.MAV_SEVERITY_WARNING, f"cbefore: LOC in {dt}", "forecast"
+    if reason == "rotors_stopped":  # warming_up or degraded: either way not monitored
+        sev, text = _REASON_TEXTS[reason]
+        return sev, text, "rotors_stopped"
     if state == "degraded":
         if reason == "too_slow":
             text = f"cbefore: ESC {_fmt_hz(measured_hz)}Hz < {_fmt_hz(required_hz)}Hz needed"
             return mav.MAV_SEVERITY_WARNING, text, "degraded:too_slow"
-        if reason == "no_telemetry":
-            text = "cbefore: no ESC telemetry, waiting"
-            return mav.MAV_SEVERITY_WARNING, text, "degraded:no_telemetry"
-        if reason == "link_lost":
-            return mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: link lost", "degraded:link_lost"
-        return mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: telemetry gap", f"degraded:{reason}"
-    texts = {
-        "nominal": "cbefore: nominal",
-        "warming_up": "cbefore: warming up",
-        "inactive": "cbefore: inactive (idle/disarmed)",
-        "waiting": "cbefore: waiting for autopilot",
-    }
+        sev, text = _REASON_TEXTS.get(
+            reason or "", (mav.MAV_SEVERITY_NOTICE, f"cbefore: degraded: {reason}"[:50])
+        )
+        return sev, text, f"degraded:{reason}"
+    if state == "warming_up":
+        return (
+            mav.MAV_SEVERITY_INFO,
+            _WARMING_UP_TEXTS.get(reason or "", "cbefore: warming up"),
+            state,
+        )
+    if state == "inactive":
+        text = _INACTIVE_TEXTS.get(reason or "", "cbefore: inactive")
+        return mav.MAV_SEVERITY_INFO, text, state
+    texts = {"nominal": "cbefore: nominal", "waiting": "cbefore: waiting for autopilot"}
     return mav.MAV_SEVERITY_INFO, texts.get(state, f"cbefore: {state}"), state
+
+
+def repeat_message(state: str, since_s: float, dt_loc_s: float | None) -> tuple[int, str, str]:
+    """The STATUSTEXT repeating a warning that lasts (:class:`cbefore.daemon.shown.Repeater`):
+    a LOC or a rotors-stopped spell says for how long, a forecast its current time to LOC."""
+    if state == "forecast":
+        return state_message(state, None, dt_loc_s)
+    if state == "loc":
+        return mav.MAV_SEVERITY_CRITICAL, f"cbefore: LOC for {since_s:.0f}s", "loc"
+    return (
+        mav.MAV_SEVERITY_WARNING,
+        f"cbefore: rotors 0 armed {since_s:.0f}s: NOT monitored",
+        "rotors_stopped",
+    )
 
 
 def rate_notice(limiting_hz: float, required_hz: float, measured_hz: float | None) -> str:
