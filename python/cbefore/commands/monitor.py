@@ -36,6 +36,7 @@ from typing import Any
 import cbefore
 from cbefore.daemon.config import DaemonConfig, DaemonConfigError
 from cbefore.daemon.link import DEFAULT_CONNECT, UDP_RCVBUF_BYTES, parse_connect
+from cbefore.daemon.protect import ProtectConfig
 from cbefore.daemon.runner import RunnerOptions, run_daemon
 from cbefore.errors import ConfigError
 from cbefore.profiles import profile_from_args
@@ -138,6 +139,39 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--max-runtime", type=float, metavar="S", help="stop after S seconds (tests, benchmarks)"
     )
+    prot = p.add_argument_group(
+        "protection (opt-in; read docs/deployment.md 'Protection' first: it changes the vehicle)"
+    )
+    prot.add_argument(
+        "--protect",
+        metavar="revert|mode:NAME",
+        help="on a LOC forecast soon after a rate-controller parameter change: revert the "
+        "changed parameters to their known-good values (PARAM_SET, echo checked), or switch "
+        "to mode NAME (MAV_CMD_DO_SET_MODE, COMMAND_ACK checked; e.g. mode:ALT_HOLD, "
+        "mode:LAND). One action per episode. Off by default",
+    )
+    prot.add_argument(
+        "--protect-window-s",
+        type=float,
+        default=10.0,
+        metavar="T",
+        help="act only on a forecast within T s of an allowlisted parameter change (default 10)",
+    )
+    prot.add_argument(
+        "--protect-params",
+        metavar="LIST",
+        help="comma-separated allowlist (names or fnmatch patterns; default ArduPilot "
+        "ATC_RAT_RLL/PIT/YAW_P/I/D/FF/FLTE/FLTD/FLTT and INS_GYRO_FILTER, PX4 "
+        "MC_ROLLRATE/PITCHRATE/YAWRATE_P/I/D/FF/K)",
+    )
+    prot.add_argument(
+        "--protect-good-s",
+        type=float,
+        default=5.0,
+        metavar="N",
+        help="values flown nominally for N s are known good; an episode ends after N s "
+        "nominal (default 5)",
+    )
     p.set_defaults(func=run)
 
 
@@ -179,6 +213,20 @@ _OPTION_OF = {
 }
 
 
+def _protect_config(args: argparse.Namespace) -> ProtectConfig | None:
+    if args.protect is None:
+        return None
+    params = None
+    if args.protect_params is not None:
+        params = tuple(n.strip() for n in args.protect_params.split(",") if n.strip())
+    return ProtectConfig.parse(
+        args.protect,
+        window_s=args.protect_window_s,
+        good_after_s=args.protect_good_s,
+        params=params,
+    )
+
+
 def build_options(args: argparse.Namespace) -> RunnerOptions:
     """Runner options from parsed arguments; the checks are :class:`DaemonConfig`'s and
     :class:`RunnerOptions`'s, their errors name the option."""
@@ -191,6 +239,7 @@ def build_options(args: argparse.Namespace) -> RunnerOptions:
             attitude_hz=args.attitude_rate,
             link_timeout_s=args.link_timeout,
             announce_before_vehicle=spec.kind == "udpout",
+            protect=_protect_config(args),
         )
         return RunnerOptions(
             spec=spec,

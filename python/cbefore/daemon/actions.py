@@ -2,7 +2,8 @@
 
 :class:`cbefore.daemon.core.DaemonCore` returns lists of them and the runner
 (:mod:`cbefore.daemon.runner`) carries them out in order: MAVLink messages to send
-(:class:`StatusText`, :class:`NamedValue`, :class:`Heartbeat`, :class:`SetMessageInterval`),
+(:class:`StatusText`, :class:`NamedValue`, :class:`Heartbeat`, :class:`SetMessageInterval`,
+and for protection :class:`ParamRequestRead`, :class:`ParamSet`, :class:`SetMode`),
 a line for the event log (:class:`Event`), a line for stderr (:class:`Notice`), or a
 configuration error that ends the daemon (:class:`Fatal`). Each checks the MAVLink field limits
 of what it carries at construction.
@@ -21,7 +22,10 @@ __all__ = [
     "Heartbeat",
     "NamedValue",
     "Notice",
+    "ParamRequestRead",
+    "ParamSet",
     "SetMessageInterval",
+    "SetMode",
     "StatusText",
 ]
 
@@ -74,6 +78,54 @@ class SetMessageInterval:
     interval_us: int
 
 
+#: Longest parameter name (MAVLink ``param_id``).
+PARAM_ID_MAX = 16
+
+
+def _check_param_id(name: str) -> None:
+    if not 0 < len(name) <= PARAM_ID_MAX or not name.isascii():
+        raise ValueError(f"parameter name must be 1..16 ASCII chars, got {name!r}")
+
+
+@dataclass(frozen=True)
+class ParamRequestRead:
+    """PARAM_REQUEST_READ of parameter ``name`` (by name: ``param_index`` -1)."""
+
+    target_system: int
+    target_component: int
+    name: str
+
+    def __post_init__(self) -> None:
+        _check_param_id(self.name)
+
+
+@dataclass(frozen=True)
+class ParamSet:
+    """PARAM_SET of ``name`` to ``value`` (MAV_PARAM_TYPE ``param_type``, as the autopilot
+    reported it)."""
+
+    target_system: int
+    target_component: int
+    name: str
+    value: float
+    param_type: int
+
+    def __post_init__(self) -> None:
+        _check_param_id(self.name)
+
+
+@dataclass(frozen=True)
+class SetMode:
+    """``MAV_CMD_DO_SET_MODE`` (COMMAND_LONG): ``base_mode`` (param 1), the autopilot's
+    ``custom_mode`` (param 2) and, for PX4, ``custom_sub_mode`` (param 3)."""
+
+    target_system: int
+    target_component: int
+    base_mode: int
+    custom_mode: int
+    custom_sub_mode: int = 0
+
+
 @dataclass
 class Event:
     """One JSON line for the event log (the runner adds ``sent_mono`` to alert lines)."""
@@ -95,4 +147,15 @@ class Fatal:
     text: str
 
 
-Action = StatusText | NamedValue | Heartbeat | SetMessageInterval | Event | Notice | Fatal
+Action = (
+    StatusText
+    | NamedValue
+    | Heartbeat
+    | SetMessageInterval
+    | ParamRequestRead
+    | ParamSet
+    | SetMode
+    | Event
+    | Notice
+    | Fatal
+)

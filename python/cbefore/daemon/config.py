@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 from cbefore.errors import ConfigError
+
+if TYPE_CHECKING:
+    from cbefore.daemon.protect import ProtectConfig
 
 __all__ = ["DaemonConfig", "DaemonConfigError"]
 
@@ -114,6 +118,8 @@ class DaemonConfig:
     #: our address from what we send (``udpout``); elsewhere the daemon stays silent until it
     #: knows the vehicle's system id, which its messages then carry.
     announce_before_vehicle: bool = False
+    #: Opt-in protection (``--protect``; :mod:`cbefore.daemon.protect`), None: off.
+    protect: ProtectConfig | None = None
 
     def __post_init__(self) -> None:
         if self.target_system is not None and not 1 <= self.target_system <= 255:

@@ -24,7 +24,8 @@ from cbefore import mavlink_ids as mav
 from cbefore.daemon.actions import Action, Event, Heartbeat, NamedValue, Notice, StatusText
 from cbefore.daemon.clock import AutopilotClock, SenderTimer
 from cbefore.daemon.config import DaemonConfig
-from cbefore.daemon.events import finite, state_record
+from cbefore.daemon.events import state_record
+from cbefore.daemon.protect import Protector
 from cbefore.daemon.requester import StreamRequester
 from cbefore.daemon.shown import Announcer
 from cbefore.daemon.states import check_wire_codes, heartbeat_status, named_values, state_code
@@ -72,6 +73,7 @@ class DaemonCore:
         self.finder = VehicleFinder(self.n_motors, profile.layout.name)
         self.vehicle: Vehicle | None = None
         self.requester: StreamRequester | None = None
+        self.protector: Protector | None = None
         self.started = now
         self.state = "waiting"
         self.reason: str | None = None
@@ -119,6 +121,8 @@ class DaemonCore:
             self._link_closed = False
             if self.requester is not None:
                 self.requester.restart()
+        if self.protector is not None and mtype in ("PARAM_VALUE", "COMMAND_ACK"):
+            self._protect(self.protector.on_message(msg, mtype, now), now, out)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
         elif mtype == "HEARTBEAT":
@@ -217,6 +221,8 @@ class DaemonCore:
                         name = mav.message_name(mid)
                         out.append(Notice(f"no COMMAND_ACK for SET_MESSAGE_INTERVAL({name})"))
             self._no_esc_check(now, out)
+            if self.protector is not None and not self.link_lost:
+                self._protect(self.protector.poll(now), now, out)
         self._update_state(now, out)
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + cfg.heartbeat_s, now)
@@ -272,6 +278,19 @@ class DaemonCore:
         rec.update(autopilot=v.kind, mav_type=v.mav_type, esc_messages=names, rate_hz=rate)
         out.append(Event(rec))
         out.extend(self.requester.poll(now, False))
+        if cfg.protect is not None:
+            self.protector = Protector(cfg.protect, v)
+            self._protect(self.protector.start(now), now, out)
+
+    def _protect(self, acts: list[Action], now: float, out: list[Action]) -> None:
+        """The protector's actions, its STATUSTEXTs through the limiter."""
+        for a in acts:
+            if isinstance(a, StatusText):
+                st = self.limiter.submit(now, f"protect:{a.text}", a)
+                if st is not None:
+                    out.append(st)
+            else:
+                out.append(a)
 
     def _push(self, t: float, rpm: Any, now: float, out: list[Action]) -> None:
         self.counters["vectors"] += 1
@@ -312,6 +331,8 @@ class DaemonCore:
     def _update_state(self, now: float, out: list[Action]) -> None:
         self._show(self._derive(now), now, out, self.last_result)
         self._announce_lasting(now, out)
+        if self.protector is not None:
+            self._protect(self.protector.on_state(self.state, now), now, out)
         limiting = self.stream.limiting_rate_hz
         if self.state == "degraded" and self.reason == "too_slow":
             if not self._rate_reported and limiting is not None:
@@ -390,20 +411,3 @@ class DaemonCore:
             )
             if st is not None:
                 out.append(st)
-
-    def summary(self) -> dict[str, Any]:
-        """Counters for the final log line."""
-        return {
-            "state": self.state,
-            "counters": dict(self.counters),
-            "stream": dict(self.stream.stats),
-            "measured_rate_hz": finite(self.stream.measured_rate_hz),
-            "required_rate_hz": self.stream.required_rate_hz,
-            "assembler": {
-                "emitted": self.assembler.emitted,
-                "incomplete": self.assembler.incomplete,
-                "clock_resets": self.assembler.usec_clock.resets + self.assembler.boot_clock.resets,
-            },
-            "statustext": {"sent": self.limiter.sent, "dropped": self.limiter.dropped},
-            "requests_sent": self.requester.requests_sent if self.requester else 0,
-        }

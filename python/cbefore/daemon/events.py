@@ -28,9 +28,10 @@ from typing import IO, TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import cbefore
     from cbefore.daemon.actions import StatusText
+    from cbefore.daemon.core import DaemonCore
     from cbefore.events import StateEventBuilder
 
-__all__ = ["EventLog", "finite", "finite_list", "state_record"]
+__all__ = ["EventLog", "finite", "finite_list", "state_record", "summary_record"]
 
 
 def finite(x: float | None) -> float | None:
@@ -93,6 +94,26 @@ def state_record(
         health=stream.health,
         extra=extra,
     )
+
+
+def summary_record(core: DaemonCore) -> dict[str, Any]:
+    """The counters of ``core`` for the final ``summary`` line."""
+    asm, stream, p = core.assembler, core.stream, core.protector
+    return {
+        "state": core.state,
+        "counters": dict(core.counters),
+        "stream": dict(stream.stats),
+        "measured_rate_hz": finite(stream.measured_rate_hz),
+        "required_rate_hz": stream.required_rate_hz,
+        "assembler": {
+            "emitted": asm.emitted,
+            "incomplete": asm.incomplete,
+            "clock_resets": asm.usec_clock.resets + asm.boot_clock.resets,
+        },
+        "statustext": {"sent": core.limiter.sent, "dropped": core.limiter.dropped},
+        "requests_sent": core.requester.requests_sent if core.requester else 0,
+        "protect": None if p is None else {"actions": p.actions, "failures": p.failures},
+    }
 
 
 def _clean(x: Any) -> Any:

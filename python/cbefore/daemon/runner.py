@@ -31,12 +31,15 @@ from cbefore.daemon.actions import (
     Heartbeat,
     NamedValue,
     Notice,
+    ParamRequestRead,
+    ParamSet,
     SetMessageInterval,
+    SetMode,
     StatusText,
 )
 from cbefore.daemon.config import DaemonConfig, DaemonConfigError, check_range
 from cbefore.daemon.core import DaemonCore
-from cbefore.daemon.events import EventLog
+from cbefore.daemon.events import EventLog, summary_record
 from cbefore.daemon.link import UDP_RCVBUF_BYTES, Link, LinkClosed, LinkSpec
 from cbefore.errors import ConfigError
 
@@ -251,6 +254,32 @@ class _Runner:
                     0.0,
                     0.0,
                 )
+            elif isinstance(a, ParamRequestRead):
+                out.param_request_read_send(
+                    a.target_system, a.target_component, a.name.encode("ascii"), -1
+                )
+            elif isinstance(a, ParamSet):
+                out.param_set_send(
+                    a.target_system,
+                    a.target_component,
+                    a.name.encode("ascii"),
+                    a.value,
+                    a.param_type,
+                )
+            elif isinstance(a, SetMode):
+                out.command_long_send(
+                    a.target_system,
+                    a.target_component,
+                    mav.MAV_CMD_DO_SET_MODE,
+                    0,
+                    float(a.base_mode),
+                    float(a.custom_mode),
+                    float(a.custom_sub_mode),
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                )
         except OSError as e:
             if self.opts.spec.reconnects:
                 raise LinkClosed(str(e)) from e
@@ -332,7 +361,7 @@ class _Runner:
 
     def _finish(self, stop: _Stop) -> None:
         now = time.monotonic()
-        summary = self.core.summary()
+        summary = summary_record(self.core)
         summary.update(
             {
                 "event": "summary",
