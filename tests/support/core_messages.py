@@ -7,7 +7,7 @@ timer called every ``tick_s``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import cbefore
@@ -47,8 +47,14 @@ class CoreMessages:
             self.tx.esc_telemetry_1_to_4_encode([0] * 4, [0] * 4, [0] * 4, [0] * 4, r, [0] * 4)
         )
 
-    def ack(self, result: int = 0) -> Any:
-        return self._rt(self.tx.command_ack_encode(self.mod.MAV_CMD_SET_MESSAGE_INTERVAL, result))
+    def ack(self, result: int = 0, command: int | None = None) -> Any:
+        cmd = self.mod.MAV_CMD_SET_MESSAGE_INTERVAL if command is None else command
+        return self._rt(self.tx.command_ack_encode(cmd, result))
+
+    def param_value(self, name: str, value: float, index: int = 0, count: int = 1) -> Any:
+        """PARAM_VALUE of a float parameter (MAV_PARAM_TYPE_REAL32), as ArduPilot sends it."""
+        real32 = self.mod.MAV_PARAM_TYPE_REAL32
+        return self._rt(self.tx.param_value_encode(name.encode(), value, real32, count, index))
 
 
 def core_with_vehicle(
@@ -69,19 +75,32 @@ def drive(
     skip: Callable[[float], bool] = lambda t: False,
     tick_s: float = 0.01,
     sender0: float = 100.0,
+    extra: Sequence[tuple[float, Any]] = (),
+    respond: Callable[[Any], list[Any]] | None = None,
 ) -> list[tuple[float, Any]]:
     """Feeds a flight in real time on a simulated local clock (sample ``t`` arrives at local
-    ``t0 + t + 0.3 ms``, stamped ``sender0 + t``); the timer every ``tick_s``. Returns
-    (local time, action) pairs."""
+    ``t0 + t + 0.3 ms``, stamped ``sender0 + t``); the timer every ``tick_s``. ``extra`` are
+    (flight time, message) fed before the sample at that time; ``respond(action)`` returns the
+    autopilot's answers to an action, fed at once. Returns (local time, action) pairs."""
     out: list[tuple[float, Any]] = []
+    pending = sorted(extra, key=lambda e: e[0])
     next_tick = t0
+
+    def feed(acts: list[Any], now: float) -> None:
+        for a in acts:
+            out.append((now, a))
+            for answer in respond(a) if respond is not None else []:
+                feed(core.on_message(answer, now), now)
+
     for t, rpm in zip(flight.t_s, flight.rpm, strict=True):
         now = t0 + float(t) + 0.0003
         while next_tick <= now:
-            out += [(next_tick, a) for a in core.on_timer(next_tick)]
+            feed(core.on_timer(next_tick), next_tick)
             next_tick += tick_s
+        while pending and pending[0][0] <= float(t):
+            feed(core.on_message(pending.pop(0)[1], now), now)
         if not skip(float(t)):
-            out += [(now, a) for a in core.on_message(msgs.esc(sender0 + float(t), rpm), now)]
+            feed(core.on_message(msgs.esc(sender0 + float(t), rpm), now), now)
     return out
 
 

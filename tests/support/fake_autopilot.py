@@ -8,6 +8,13 @@ loopback, the way PX4 or ArduPilot would:
 * ``style="ardupilot"``: HEARTBEAT (MAV_AUTOPILOT_ARDUPILOTMEGA), ATTITUDE + ESC_TELEMETRY_1_TO_4
   packed in one datagram per scheduler pass (ESC_TELEMETRY has no timestamp).
 
+Parameters (``params``, name -> value) are answered as ArduPilot does: PARAM_REQUEST_READ by
+name with PARAM_VALUE (no answer for an unknown name), PARAM_SET with the new value's
+PARAM_VALUE echo (``echo_params=False``: the echo is lost), and :meth:`FakeAutopilot.set_param`
+(or ``param_changes`` at flight times) changes one the way a ground station on another link would,
+announced by PARAM_VALUE. MAV_CMD_DO_SET_MODE is answered with COMMAND_ACK ``mode_result`` and,
+when accepted, the HEARTBEAT's ``custom_mode`` changes.
+
 Streaming starts when the daemon asks for the ESC message with MAV_CMD_SET_MESSAGE_INTERVAL,
 which is answered with COMMAND_ACK (``answer_requests``); ``send_esc=False`` makes an autopilot
 that acknowledges but never sends ESC telemetry. ``speed`` accelerates the stream: packets go out
@@ -63,6 +70,10 @@ class FakeAutopilot:
         sign_outgoing: bool = False,
         record_sends: bool = False,
         sock: socket.socket | None = None,
+        params: dict[str, float] | None = None,
+        param_changes: Sequence[tuple[float, str, float]] = (),
+        echo_params: bool = True,
+        mode_result: int = 0,
     ) -> None:
         if (target is None) == (tcp_port is None):
             raise ValueError("give target (UDP) or tcp_port (TCP server)")
@@ -117,6 +128,12 @@ class FakeAutopilot:
             self._server = srv
         self._thread = threading.Thread(target=self._run, name="fake-autopilot", daemon=True)
         self.esc_sent = 0
+        self.params = dict(params or {})
+        self.param_changes = sorted(param_changes)
+        self.echo_params = echo_params
+        self.mode_result = mode_result
+        self.custom_mode = 4  # ArduCopter GUIDED
+        self.param_sets: list[tuple[float | None, str, float]] = []  # flight time, name, value
 
     # ------------------------------------------------------------------ control
     @property
@@ -213,11 +230,47 @@ class FakeAutopilot:
                 self.received.append(Received(now, self.flight_time(now), m))
                 if m.get_type() == "COMMAND_LONG":
                     self._on_command(m, now)
+                elif m.get_type() in ("PARAM_REQUEST_READ", "PARAM_SET"):
+                    self._on_param(m, now)
+
+    def _param_value(self, name: str) -> None:
+        names = sorted(self.params)
+        real32 = self.mod.MAV_PARAM_TYPE_REAL32
+        pv = self.mav.param_value_encode(
+            name.encode(), self.params[name], real32, len(names), names.index(name)
+        )
+        self._send(pv.pack(self.mav))
+
+    def set_param(self, name: str, value: float) -> None:
+        """Changes ``name`` as a ground station on another link would (PARAM_VALUE out)."""
+        self.params[name] = float(value)
+        self._param_value(name)
+
+    def _on_param(self, m: Any, now: float) -> None:
+        if int(m.target_system) != self.sysid:
+            return
+        name = str(m.param_id)
+        if name not in self.params:
+            return  # ArduPilot does not answer an unknown name
+        if m.get_type() == "PARAM_SET":
+            self.params[name] = float(m.param_value)
+            self.param_sets.append((self.flight_time(now), name, float(m.param_value)))
+            if not self.echo_params:
+                return
+        self._param_value(name)
 
     def _on_command(self, m: Any, now: float) -> None:
         d = self.mod
         set_interval = d.MAV_CMD_SET_MESSAGE_INTERVAL
-        if int(m.command) != set_interval or int(m.target_system) != self.sysid:
+        if int(m.target_system) != self.sysid:
+            return
+        if int(m.command) == d.MAV_CMD_DO_SET_MODE:
+            if self.mode_result == d.MAV_RESULT_ACCEPTED:
+                self.custom_mode = int(m.param2)
+            ack = self.mav.command_ack_encode(d.MAV_CMD_DO_SET_MODE, self.mode_result, 0, 0, 255, 191)
+            self._send(ack.pack(self.mav))
+            return
+        if int(m.command) != set_interval:
             return
         mid, interval = int(m.param1), int(m.param2)
         self.requests.append((now, mid, interval))
@@ -240,7 +293,9 @@ class FakeAutopilot:
         base = d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if armed:
             base |= d.MAV_MODE_FLAG_SAFETY_ARMED
-        hb = self.mav.heartbeat_encode(d.MAV_TYPE_QUADROTOR, autopilot, base, 0, d.MAV_STATE_ACTIVE)
+        hb = self.mav.heartbeat_encode(
+            d.MAV_TYPE_QUADROTOR, autopilot, base, self.custom_mode, d.MAV_STATE_ACTIVE
+        )
         self._send(hb.pack(self.mav))
 
     # ------------------------------------------------------------------- loop
@@ -271,6 +326,9 @@ class FakeAutopilot:
                         due = min(due, t_send)
                         break
                     armed = bool(f.armed[i])
+                    while self.param_changes and self.param_changes[0][0] <= t_rel:
+                        _, name, value = self.param_changes.pop(0)
+                        self.set_param(name, value)
                     self._sample(f, i, self.stream_start_boot_s + t_rel, att_every)
                     i += 1
                     if i >= len(f.t_s):

@@ -11,8 +11,10 @@ know which allowlisted parameter changed, when, and what it was before.
 * the time of the last change that someone else made (the daemon's own reverts are not
   changes that open a protection window);
 * the *known-good* values: the values in place while the monitor has been ``nominal`` for
-  ``good_after_s`` without a change in between. A change restarts that clock, so a value
-  becomes known good only after it was flown nominally for ``good_after_s``.
+  ``good_after_s`` without a change in between, and at least ``hold_s`` (the protection
+  window) after the last change. A change restarts the nominal clock, so a value becomes known
+  good only after it was flown nominally for ``good_after_s``; and while a change is recent
+  enough to be acted on, the values before it stay the ones to go back to.
 
 Times are local seconds, passed in.
 """
@@ -84,8 +86,9 @@ class ParamTracker:
     ones requested at connect, patterns only match what the autopilot reports.
     """
 
-    def __init__(self, allow: tuple[str, ...], good_after_s: float) -> None:
+    def __init__(self, allow: tuple[str, ...], good_after_s: float, hold_s: float = 0.0) -> None:
         self.allow = allow
+        self.hold_s = hold_s
         self.exact = tuple(a for a in allow if not any(c in a for c in "*?["))
         self.good_after_s = good_after_s
         self.values: dict[str, float] = {}
@@ -132,6 +135,8 @@ class ParamTracker:
         if self._nominal_since is None:
             self._nominal_since = now
         if now - self._nominal_since < self.good_after_s or not self.values:
+            return False
+        if self.last_change is not None and now - self.last_change < self.hold_s:
             return False
         if self.good != self.values:
             self.good = dict(self.values)

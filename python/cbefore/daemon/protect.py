@@ -43,6 +43,8 @@ from cbefore.errors import ConfigError
 __all__ = ["ProtectConfig", "Protector", "mode_numbers"]
 
 _WARNING_STATES = ("forecast", "loc")
+#: Rounds of PARAM_REQUEST_READ for the names not read yet.
+_REQUEST_ROUNDS = 3
 
 
 def mode_numbers(name: str, kind: str, mav_type: int) -> tuple[int, int, int] | None:
@@ -127,7 +129,7 @@ class Protector:
         self.config = config
         self.vehicle = vehicle
         names = config.params or default_params(vehicle.kind)
-        self.tracker = ParamTracker(tuple(names), config.good_after_s)
+        self.tracker = ParamTracker(tuple(names), config.good_after_s, config.window_s)
         self.mode = (
             mode_numbers(config.mode, vehicle.kind, vehicle.mav_type)
             if config.action == "mode" and config.mode is not None
@@ -139,6 +141,7 @@ class Protector:
         self._mode_pending: list[float] | None = None  # [sends, last send]
         self._revert_failed = False  # a parameter of the current revert failed
         self._next_request = -math.inf
+        self._rounds = 0
         self.actions = 0
         self.failures = 0
 
@@ -160,10 +163,17 @@ class Protector:
         return out
 
     def _request(self, now: float) -> list[Action]:
-        if now < self._next_request:
+        """PARAM_REQUEST_READ of the names not read yet, every ``request_s``, at most
+        ``_REQUEST_ROUNDS`` times (a name the autopilot does not have is never answered)."""
+        missing = self.tracker.missing()
+        if now < self._next_request or not missing or self._rounds >= _REQUEST_ROUNDS:
             return []
         self._next_request = now + self.config.request_s
-        return [ParamRequestRead(*self._target(), n) for n in self.tracker.missing()]
+        self._rounds += 1
+        out: list[Action] = [ParamRequestRead(*self._target(), n) for n in missing]
+        if self._rounds == _REQUEST_ROUNDS:
+            out.append(Notice(f"protect: no PARAM_VALUE yet for {', '.join(missing)}; last request"))
+        return out
 
     # ------------------------------------------------------------------------ inputs
     def on_message(self, msg: Any, mtype: str, now: float) -> list[Action]:
