@@ -83,20 +83,20 @@ def test_tracker_known_good_needs_nominal_time_after_a_change() -> None:
     assert tr.on_value("ATC_RAT_RLL_FF", 0.0, 9, 0.0) is not None  # first reading
     assert tr.on_value("ATC_RAT_PIT_P", 0.135, 9, 0.0) is not None  # pattern
     assert tr.on_value("SIM_VIB_MOT_MAX", 250.0, 9, 0.0) is None  # not allowlisted
-    assert not tr.on_state("nominal", 1.0) and tr.on_state("nominal", 6.0)
+    assert not tr.on_state("nominal", "none", 1.0) and tr.on_state("nominal", "none", 6.0)
     assert tr.good == {"ATC_RAT_RLL_FF": 0.0, "ATC_RAT_PIT_P": 0.135}
     ch = tr.on_value("ATC_RAT_RLL_FF", 8.0, 9, 7.0)
     assert ch is not None and (ch.old, ch.new, ch.own) == (0.0, 8.0, False)
     assert tr.last_change == 7.0
-    assert not tr.on_state("nominal", 11.9)  # nominal since the change only 4.9 s
+    assert not tr.on_state("nominal", "none", 11.9)  # nominal since the change only 4.9 s
     assert tr.changed_since_good() == {"ATC_RAT_RLL_FF": (0.0, 8.0)}
-    assert tr.on_state("nominal", 12.1) and tr.good["ATC_RAT_RLL_FF"] == 8.0
+    assert tr.on_state("nominal", "none", 12.1) and tr.good["ATC_RAT_RLL_FF"] == 8.0
     held = ParamTracker(("ATC_RAT_RLL_FF",), good_after_s=1.0, hold_s=10.0)
     held.on_value("ATC_RAT_RLL_FF", 0.0, 9, 0.0)
-    assert held.on_state("nominal", 0.0) is False and held.on_state("nominal", 1.0)
+    assert held.on_state("nominal", "none", 0.0) is False and held.on_state("nominal", "none", 1.0)
     held.on_value("ATC_RAT_RLL_FF", 8.0, 9, 2.0)
-    assert not held.on_state("nominal", 11.9)  # nominal 9.9 s but within the window
-    assert held.good == {"ATC_RAT_RLL_FF": 0.0} and held.on_state("nominal", 12.0)
+    assert not held.on_state("nominal", "none", 11.9)  # nominal 9.9 s but within the window
+    assert held.good == {"ATC_RAT_RLL_FF": 0.0} and held.on_state("nominal", "none", 12.0)
     # float32 on the wire: 0.135 comes back as 0.13500000536441803, the same value
     assert tr.on_value("ATC_RAT_PIT_P", 0.13500000536441803, 9, 13.0) is None
 

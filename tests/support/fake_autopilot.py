@@ -267,7 +267,9 @@ class FakeAutopilot:
         if int(m.command) == d.MAV_CMD_DO_SET_MODE:
             if self.mode_result == d.MAV_RESULT_ACCEPTED:
                 self.custom_mode = int(m.param2)
-            ack = self.mav.command_ack_encode(d.MAV_CMD_DO_SET_MODE, self.mode_result, 0, 0, 255, 191)
+            ack = self.mav.command_ack_encode(
+                d.MAV_CMD_DO_SET_MODE, self.mode_result, 0, 0, 255, 191
+            )
             self._send(ack.pack(self.mav))
             return
         if int(m.command) != set_interval:

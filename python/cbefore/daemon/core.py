@@ -122,7 +122,8 @@ class DaemonCore:
             if self.requester is not None:
                 self.requester.restart()
         if self.protector is not None and mtype in ("PARAM_VALUE", "COMMAND_ACK"):
-            self._protect(self.protector.on_message(msg, mtype, now), now, out)
+            t = self.timer.now(now)
+            self._protect(self.protector.on_message(msg, mtype, now, t), now, out)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
         elif mtype == "HEARTBEAT":
@@ -331,8 +332,10 @@ class DaemonCore:
     def _update_state(self, now: float, out: list[Action]) -> None:
         self._show(self._derive(now), now, out, self.last_result)
         self._announce_lasting(now, out)
-        if self.protector is not None:
-            self._protect(self.protector.on_state(self.state, now), now, out)
+        t = self.timer.now(now)
+        if self.protector is not None and t is not None:
+            acts = self.protector.on_state(self.state, self.reason, now, t)
+            self._protect(acts, now, out)
         limiting = self.stream.limiting_rate_hz
         if self.state == "degraded" and self.reason == "too_slow":
             if not self._rate_reported and limiting is not None:

@@ -10,13 +10,16 @@ know which allowlisted parameter changed, when, and what it was before.
   PARAM_REQUEST_READ (:meth:`ParamTracker.requests`) and updated from every PARAM_VALUE;
 * the time of the last change that someone else made (the daemon's own reverts are not
   changes that open a protection window);
-* the *known-good* values: the values in place while the monitor has been ``nominal`` for
+* the *known-good* values: the values in place while the monitor has been ``nominal`` (or
+  said ``flat_signal``: quantised rpm of a calm vehicle, SITL's hover) for
   ``good_after_s`` without a change in between, and at least ``hold_s`` (the protection
   window) after the last change. A change restarts the nominal clock, so a value becomes known
   good only after it was flown nominally for ``good_after_s``; and while a change is recent
   enough to be acted on, the values before it stay the ones to go back to.
 
-Times are local seconds, passed in.
+Times are seconds of the monitor's clock (the autopilot's, :class:`cbefore.daemon.clock.
+SenderTimer`), passed in, so that a SITL run at ``--speedup`` keeps their meaning; a change
+heard before the telemetry clock runs has time ``-inf`` (never recent).
 """
 
 from __future__ import annotations
@@ -126,10 +129,10 @@ class ParamTracker:
                 self._nominal_since = now  # the new value must be flown nominally first
         return ParamChange(name, old, value, now, own)
 
-    def on_state(self, state: str, now: float) -> bool:
+    def on_state(self, state: str, reason: str | None, now: float) -> bool:
         """The daemon's state at ``now``; True when the known-good values were taken (the
         monitor has been nominal for ``good_after_s`` since the last change)."""
-        if state != "nominal":
+        if state != "nominal" and reason != "flat_signal":
             self._nominal_since = None
             return False
         if self._nominal_since is None:

@@ -17,7 +17,9 @@ acts once per episode:
 An episode ends when the monitor has been nominal for ``good_after_s`` again; a forecast in the
 same episode never acts twice. Every action and outcome is an event-log line (``protect``) and
 a STATUSTEXT; a forecast with no recent change is logged once per episode (``no_action``).
-Times are local seconds, passed in.
+Times: ``now`` is local seconds (the re-send timeouts are about the link), ``t`` the monitor's
+clock (the autopilot's, so the window and the known-good time are flight time also in a SITL
+run at ``--speedup``); both are passed in.
 """
 
 from __future__ import annotations
@@ -172,27 +174,31 @@ class Protector:
         self._rounds += 1
         out: list[Action] = [ParamRequestRead(*self._target(), n) for n in missing]
         if self._rounds == _REQUEST_ROUNDS:
-            out.append(Notice(f"protect: no PARAM_VALUE yet for {', '.join(missing)}; last request"))
+            out.append(
+                Notice(f"protect: no PARAM_VALUE yet for {', '.join(missing)}; last request")
+            )
         return out
 
     # ------------------------------------------------------------------------ inputs
-    def on_message(self, msg: Any, mtype: str, now: float) -> list[Action]:
-        """PARAM_VALUE and COMMAND_ACK of the vehicle."""
+    def on_message(self, msg: Any, mtype: str, now: float, t: float | None) -> list[Action]:
+        """PARAM_VALUE and COMMAND_ACK of the vehicle (``t``: the monitor's clock, or None)."""
         if mtype == "PARAM_VALUE":
-            return self._on_param_value(
-                str(msg.param_id), float(msg.param_value), int(msg.param_type), now
-            )
+            name, value = str(msg.param_id), float(msg.param_value)
+            return self._on_param_value(name, value, int(msg.param_type), now, t)
         if mtype == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_DO_SET_MODE:
             return self._on_mode_ack(int(msg.result), now)
         return []
 
-    def _on_param_value(self, name: str, value: float, ptype: int, now: float) -> list[Action]:
+    def _on_param_value(
+        self, name: str, value: float, ptype: int, now: float, t: float | None
+    ) -> list[Action]:
         out: list[Action] = []
         p = self.pending.get(name)
         own = p is not None and same_value(value, p[0])
-        ch = self.tracker.on_value(name, value, ptype, now, own=own)
+        ch = self.tracker.on_value(name, value, ptype, -math.inf if t is None else t, own=own)
         if ch is not None:
-            rec = {"event": "param", "mono": now, "name": name, "old": ch.old, "value": value}
+            rec = {"event": "param", "mono": now, "t": t, "name": name, "old": ch.old}
+            rec["value"] = value
             rec["own"] = own
             out.append(Event(rec))
         if p is None:
@@ -214,24 +220,24 @@ class Protector:
         answer = mav.enum_name("MAV_RESULT", result) or str(result)
         return self._outcome(now, False, f"mode {self.config.mode} refused: {answer}")
 
-    def on_state(self, state: str, now: float) -> list[Action]:
-        """The daemon's (shown) state at ``now``: known-good values, episodes, the trigger."""
+    def on_state(self, state: str, reason: str | None, now: float, t: float) -> list[Action]:
+        """The daemon's (shown) state at local ``now``, monitor time ``t``: known-good values,
+        episodes, the trigger."""
         out: list[Action] = []
-        if self.tracker.on_state(state, now):
+        if self.tracker.on_state(state, reason, t):
             good = dict(self.tracker.good)
-            out.append(
-                Event({"event": "protect", "mono": now, "what": "known_good", "values": good})
-            )
-        if self.tracker.nominal_for(now) >= self.config.good_after_s:
+            rec = {"event": "protect", "mono": now, "t": t, "what": "known_good", "values": good}
+            out.append(Event(rec))
+        if self.tracker.nominal_for(t) >= self.config.good_after_s:
             self.acted = False
             self._no_action_said = False
         if state not in _WARNING_STATES or self.acted:
             return out
         last = self.tracker.last_change
-        if last is None or now - last > self.config.window_s:
+        if last is None or t - last > self.config.window_s:
             if not self._no_action_said:
                 self._no_action_said = True
-                since = None if last is None else now - last
+                since = None if last is None or not math.isfinite(last) else t - last
                 rec = {"event": "protect", "mono": now, "what": "no_action", "state": state}
                 rec.update(why="no allowlisted change within the window", since_change_s=since)
                 out.append(Event(rec))
@@ -239,7 +245,9 @@ class Protector:
         self.acted = True
         self.actions += 1
         out += (
-            self._revert(now, last) if self.config.action == "revert" else self._set_mode(now, last)
+            self._revert(now, t - last)
+            if self.config.action == "revert"
+            else self._set_mode(now, t - last)
         )
         return out
 
@@ -253,7 +261,7 @@ class Protector:
             Notice(f"protect: {what}: {fields}"),
         ]
 
-    def _revert(self, now: float, last: float) -> list[Action]:
+    def _revert(self, now: float, since: float) -> list[Action]:
         changed = self.tracker.changed_since_good()
         if not changed:
             why = "no known-good values yet" if not self.tracker.good else "nothing differs"
@@ -264,14 +272,14 @@ class Protector:
                 f"cbefore: PROTECT revert: {why}"[:50],
                 ok=False,
                 why=why,
-                since_change_s=now - last,
+                since_change_s=since,
             )
         out = self._announce(
             now,
             "revert",
             f"cbefore: PROTECT revert {len(changed)} param(s)",
             params={n: {"from": cur, "to": good} for n, (good, cur) in changed.items()},
-            since_change_s=now - last,
+            since_change_s=since,
         )
         self._revert_failed = False
         for name, (good, _cur) in changed.items():
@@ -283,7 +291,7 @@ class Protector:
         ptype = self.tracker.types.get(name, mav.MAV_PARAM_TYPE_REAL32)
         return ParamSet(*self._target(), name, value, ptype)
 
-    def _set_mode(self, now: float, last: float) -> list[Action]:
+    def _set_mode(self, now: float, since: float) -> list[Action]:
         if self.mode is None:
             self.failures += 1
             return self._announce(
@@ -301,7 +309,7 @@ class Protector:
             f"cbefore: PROTECT mode {self.config.mode}",
             mode=self.config.mode,
             custom_mode=custom,
-            since_change_s=now - last,
+            since_change_s=since,
         )
         out.append(SetMode(*self._target(), base, custom, sub))
         return out

@@ -1,0 +1,162 @@
+"""One ArduCopter SITL flight with a gain-change recipe and the real daemon, for protection.
+
+:func:`fly_recipe` starts the real SITL (:func:`support.sitl.ardupilot`), the real daemon
+(``cbefore monitor``, optionally ``--protect ...``) on the autopilot's second link, flies a
+take-off, a hover and position steps (nominal, so the daemon learns known-good values), then
+sets the recipe's parameters from the ground station (``support.sitl.ARDUPILOT_RECIPES``, as
+``../shared/sitl/fly.py``) and keeps commanding position steps for ``watch_s`` of flight time.
+
+Everything is timed on the autopilot's clock (ATTITUDE ``time_boot_ms``, :attr:`Gcs.tb`):
+the change, loss of control (|roll| or |pitch| > 90 deg, paper eq. 1), a crash (LOC, or below
+1 m while armed after the change), the daemon's first warning (its event log's ``t``, the
+autopilot clock) and the PARAM_VALUE with which the autopilot reports a revert.
+Used by tests/test_sitl_protect.py and benches/sitl_protect.py.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from support import sitl
+from support.harness import Daemon, read_event_log
+
+__all__ = ["ALT", "IDLE_RPM", "ProtectRun", "calibrate_profile", "fly_recipe"]
+
+ALT = 10.0
+MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]  # position steps (north, east), m
+WATCH_MOVES = [(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)]
+#: ArduCopter never commands less than MOT_SPIN_MIN 0.15 in flight: 0.15 x SIM_VIB_MOT_MAX 250
+#: x 60 rpm in SITL; the activity gate below it keeps the landing spool-down out.
+IDLE_RPM = 0.15 * 250 * 60
+
+
+def calibrate_profile(nominal_tlog: Path, out: Path) -> Path:
+    """The 200 Hz {u_p, u_q} Quad-Plus profile of a nominal SITL tlog (as the SITL tests)."""
+    from cbefore.cli import main
+
+    argv = ["calibrate", str(nominal_tlog), "--preset", "cinego", "--layout"]
+    argv += ["ardupilot-quadplus", "--rate", "200", "--signals", "u_p,u_q", "-o", str(out)]
+    argv += ["--idle-rpm", str(IDLE_RPM)]
+    if main(argv) != 0:
+        raise RuntimeError("calibration failed")
+    return out
+
+
+@dataclass
+class ProtectRun:
+    """What one flight did (times on the autopilot's clock, s)."""
+
+    recipe: str
+    protect: str | None
+    change_tb: float | None = None
+    loc_tb: float | None = None
+    crash: bool = False
+    max_tilt_after: float = 0.0
+    warning_tb: float | None = None  # the daemon's first forecast/LOC state after the change
+    warnings_before_change: int = 0
+    revert_tb: float | None = None  # the autopilot reported a recipe parameter set back
+    events: list[dict[str, Any]] = field(default_factory=list)
+    texts: list[tuple[float | None, int, str]] = field(default_factory=list)
+
+    @property
+    def protect_events(self) -> list[dict[str, Any]]:
+        return [e for e in self.events if e["event"] == "protect" and e["what"] != "known_good"]
+
+    @property
+    def actions(self) -> list[dict[str, Any]]:
+        return [e for e in self.protect_events if e["what"] in ("revert", "set_mode", "failed")]
+
+    @property
+    def outcomes(self) -> list[dict[str, Any]]:
+        return [e for e in self.protect_events if e["what"] == "outcome"]
+
+    @property
+    def lead_s(self) -> float | None:
+        """LOC time minus the first warning (None without both)."""
+        if self.loc_tb is None or self.warning_tb is None:
+            return None
+        return self.loc_tb - self.warning_tb
+
+    @property
+    def warn_delay_s(self) -> float | None:
+        """First warning minus the gain change."""
+        if self.change_tb is None or self.warning_tb is None:
+            return None
+        return self.warning_tb - self.change_tb
+
+
+def fly_recipe(
+    recipe: str,
+    protect: str | None,
+    profile: Path,
+    tmp: Path,
+    *,
+    speedup: float = 4.0,
+    instance: int | None = None,
+    watch_s: float = 16.0,
+    daemon_args: tuple[str, ...] = (),
+) -> ProtectRun:
+    """Flies ``recipe`` once (module doc); ``protect`` is the ``--protect`` value or None."""
+    run = ProtectRun(recipe, protect)
+    args = ["--profile", str(profile), *daemon_args]
+    if protect is not None:
+        args += ["--protect", protect]
+    changes = sitl.ARDUPILOT_RECIPES[recipe]
+    names = {n for n, _ in changes}
+    with sitl.ardupilot(
+        tmp / f"{recipe}-{protect or 'off'}", speedup=speedup, instance=instance
+    ) as s:
+        gcs = s.gcs
+        reported: list[tuple[float | None, str, float]] = []
+
+        def hear(msg: Any) -> None:
+            t = msg.get_type()
+            if t == "STATUSTEXT" and msg.get_srcComponent() == 191:
+                run.texts.append((gcs.tb, int(msg.severity), str(msg.text)))
+            elif t == "PARAM_VALUE" and str(msg.param_id) in names:
+                reported.append((gcs.tb, str(msg.param_id), float(msg.param_value)))
+
+        gcs.on_message = hear
+        d = Daemon(tmp, s.daemon_url, *args)
+        try:
+            d.wait_ready(30.0)
+            before = {n: gcs.get_param(n) for n in names}
+            sitl.ardupilot_takeoff(gcs, ALT)
+            gcs.fly_for(6.0)
+            for n, e in MOVES:
+                gcs.goto_local(n, e, ALT)
+                gcs.fly_for(6.0)
+            gcs.fly_for(3.0)
+            run.change_tb = gcs.tb
+            for name, value in changes:
+                gcs.set_param(name, value)
+
+            def crashed() -> bool:
+                low = gcs.alt is not None and gcs.alt < 1.0 and gcs.armed
+                return gcs.loc_time(run.change_tb or 0.0) is not None or low
+
+            k = 0
+            while not gcs.fly_for(watch_s / len(WATCH_MOVES), crashed) and k < len(WATCH_MOVES):
+                gcs.goto_local(*WATCH_MOVES[k], ALT)
+                k += 1
+            gcs.fly_for(1.0)
+            assert run.change_tb is not None
+            run.loc_tb = gcs.loc_time(run.change_tb)
+            run.crash = bool(crashed())
+            run.max_tilt_after = gcs.max_tilt_deg(run.change_tb)
+        finally:
+            d.stop(signal.SIGTERM)
+        run.events = read_event_log(d)
+    t0 = run.change_tb if run.change_tb is not None else math.inf
+    states = [e for e in run.events if e["event"] == "state" and e["t"] is not None]
+    warn = [e["t"] for e in states if e["state"] in ("forecast", "loc")]
+    run.warnings_before_change = len([t for t in warn if t < t0])
+    after = [t for t in warn if t >= t0]
+    run.warning_tb = after[0] if after else None
+    back = [tb for tb, n, v in reported if tb is not None and tb > t0 and v == before.get(n)]
+    run.revert_tb = back[0] if back else None
+    return run
