@@ -1,0 +1,61 @@
+"""Protection against the real ArduCopter SITL (``../shared/sitl``): ``--protect revert``.
+
+The feed-forward recipe (ATC_RAT_RLL_FF/PIT_FF 8, ``fly.py``'s reliable crash: > 90 deg about
+1.2 s after the change) with the real daemon protecting: it reverts the two parameters to the
+values it read and saw flown nominally, the autopilot echoes them, and the copter does not lose
+control. A nominal flight with the same protection: no action. Measured over repeated runs by
+benches/sitl_protect.py (docs/results/sitl_protect.md); one run each here.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from shared_logs import SITL, need
+from support import sitl
+from support.protect_flight import calibrate_profile, fly_recipe
+
+NOMINAL_TLOG = SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+#: This checkout's ArduCopter instance for these tests (-I; the lead's allocation).
+INSTANCE = int(os.environ.get("CBEFORE_SITL_PROTECT_INSTANCE", "8"))
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not sitl.ardupilot_binary().is_file(), reason=f"no ArduCopter SITL at {sitl.SITL_DIR}"
+    ),
+]
+
+
+@pytest.fixture(scope="module")
+def profile_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sitl_protect_profile") / "sitl_quadplus.json"
+    return calibrate_profile(need(NOMINAL_TLOG), out)
+
+
+def test_ffhigh_with_revert_does_not_crash(profile_file: Path, tmp_path: Path) -> None:
+    run = fly_recipe("ffhigh", "revert", profile_file, tmp_path, instance=INSTANCE)
+    assert run.warnings_before_change == 0, run.events
+    (action,) = run.actions
+    assert action["what"] == "revert"
+    assert set(action["params"]) == {"ATC_RAT_RLL_FF", "ATC_RAT_PIT_FF"}
+    assert all(p == {"from": 8.0, "to": 0.0} for p in action["params"].values())
+    assert [o["ok"] for o in run.outcomes] == [True]
+    # the autopilot itself reports the parameters back at their earlier values
+    assert run.revert_tb is not None and run.change_tb is not None
+    assert run.revert_tb - run.change_tb < 1.2  # before the unprotected crash time
+    assert not run.crash and run.loc_tb is None, (run.max_tilt_after, run.texts)
+    assert run.max_tilt_after < 60.0
+    said = [t for _, _, t in run.texts]
+    assert "cbefore: PROTECT revert 2 param(s)" in said
+    assert any(t.startswith("cbefore: revert OK") for t in said), said
+
+
+def test_nominal_flight_with_revert_takes_no_action(profile_file: Path, tmp_path: Path) -> None:
+    run = fly_recipe("none", "revert", profile_file, tmp_path, instance=INSTANCE)
+    assert not run.crash and run.loc_tb is None
+    assert run.actions == [] and run.outcomes == [], run.protect_events
+    assert not [t for _, _, t in run.texts if "PROTECT" in t]
