@@ -38,22 +38,66 @@ NOMINAL_TLOG = (
 )
 
 
+#: Window-probability levels of the early-detection replay (the profile's threshold is 0.88).
+EARLY_P = (0.5, 0.6, 0.7, 0.8)
+
+
+def early_detection(run: ProtectRun, profile: Path) -> dict[str, Any]:
+    """Replays the ESC rows the ground station heard through a fresh ``StreamMonitor`` of the
+    daemon's profile (the same core path) and finds, for each level in :data:`EARLY_P`, the
+    first sample after the change whose largest detector-window probability reaches it, and
+    the largest probability while flying before the change (a trigger armed only after a
+    change would not have seen those, but they say how close nominal flight comes)."""
+    import numpy as np
+
+    import cbefore
+    from cbefore.profiles import load_profile
+
+    rows = [(t, r[:4]) for t, r in run.esc if t is not None]
+    if not rows or run.change_tb is None:
+        return {}
+    t = np.array([r[0] for r in rows])
+    rpm = np.array([r[1] for r in rows], dtype=float)
+    keep = np.r_[True, np.diff(t) > 0]  # ESC_TELEMETRY has no stamp: the ATTITUDE's
+    res = cbefore.StreamMonitor(load_profile(profile)).push_many(t[keep], rpm[keep])
+    wp = np.asarray(res.window_probability)
+    top = np.where(
+        np.isfinite(wp).any(axis=1), np.nanmax(np.nan_to_num(wp, nan=-1.0), axis=1), np.nan
+    )
+    tt = np.asarray(res.t)
+    after = tt >= run.change_tb
+    out: dict[str, Any] = {}
+    for p in EARLY_P:
+        hit = np.flatnonzero(after & (top >= p))
+        out[f"early_{p:g}"] = float(tt[hit[0]] - run.change_tb) if hit.size else None
+    before = (~after) & np.isfinite(top)
+    out["max_p_before_change"] = float(top[before].max()) if before.any() else None
+    return out
+
+
 def _one(job: tuple[str, str, int, str, float, str]) -> dict[str, Any]:
     recipe, protect, k, profile, speedup, tmp = job
+    gcs_revert = None
+    if protect.startswith("gcs:"):  # oracle: the ground station reverts after a fixed delay
+        gcs_revert = float(protect.split(":", 1)[1])
     t0 = time.monotonic()
     folder = Path(tmp) / f"{recipe}-{protect.replace(':', '_')}-{k}"
     folder.mkdir(parents=True, exist_ok=True)
     try:
         run = fly_recipe(
             recipe,
-            None if protect == "off" else protect,
+            None if protect == "off" or gcs_revert is not None else protect,
             Path(profile),
             folder,
             speedup=speedup,
+            gcs_revert_after_s=gcs_revert,
         )
     except AssertionError as e:  # the autopilot did not fly as asked: reported, not counted
         return {"recipe": recipe, "protect": protect, "k": k, "error": str(e)[:200]}
-    return _row(run, k, time.monotonic() - t0)
+    row = _row(run, k, time.monotonic() - t0)
+    row["protect"] = protect
+    row.update(early_detection(run, Path(profile)))
+    return row
 
 
 def _row(run: ProtectRun, k: int, wall: float) -> dict[str, Any]:

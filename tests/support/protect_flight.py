@@ -59,6 +59,8 @@ class ProtectRun:
     warning_tb: float | None = None  # the daemon's first forecast/LOC state after the change
     warnings_before_change: int = 0
     revert_tb: float | None = None  # the autopilot reported a recipe parameter set back
+    #: ESC rows the ground station heard (autopilot clock, rpm): for offline replays
+    esc: list[tuple[float | None, tuple[float, ...]]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     texts: list[tuple[float | None, int, str]] = field(default_factory=list)
 
@@ -99,8 +101,11 @@ def fly_recipe(
     instance: int | None = None,
     watch_s: float = 16.0,
     daemon_args: tuple[str, ...] = (),
+    gcs_revert_after_s: float | None = None,
 ) -> ProtectRun:
-    """Flies ``recipe`` once (module doc); ``protect`` is the ``--protect`` value or None."""
+    """Flies ``recipe`` once (module doc); ``protect`` is the ``--protect`` value or None.
+    ``gcs_revert_after_s``: the ground station itself sets the recipe's parameters back this
+    long (flight time) after the change, the oracle of how early a revert must come."""
     run = ProtectRun(recipe, protect)
     args = ["--profile", str(profile), *daemon_args]
     if protect is not None:
@@ -134,6 +139,10 @@ def fly_recipe(
             run.change_tb = gcs.tb
             for name, value in changes:
                 gcs.set_param(name, value)
+            if gcs_revert_after_s is not None:
+                gcs.fly_for(max(0.0, run.change_tb + gcs_revert_after_s - (gcs.tb or 0.0)))
+                for name, _ in changes:
+                    gcs.set_param(name, before[name])
 
             def crashed() -> bool:
                 low = gcs.alt is not None and gcs.alt < 1.0 and gcs.armed
@@ -148,6 +157,7 @@ def fly_recipe(
             run.loc_tb = gcs.loc_time(run.change_tb)
             run.crash = bool(crashed())
             run.max_tilt_after = gcs.max_tilt_deg(run.change_tb)
+            run.esc = list(gcs.esc_rpm)
         finally:
             d.stop(signal.SIGTERM)
         run.events = read_event_log(d)
