@@ -38,6 +38,19 @@ NOMINAL_TLOG = (
 )
 
 
+#: The cells beyond recipes x protect: a mode switch, the ground-station oracle of how early a
+#: revert must come for p2filt, the early trigger, and a benign retune.
+EXTRA_CELLS = (
+    "ffhigh/mode:ALT_HOLD",
+    "p2filt/gcs:0.2",
+    "p2filt/gcs:0.35",
+    "p2filt/gcs:0.5",
+    "p2filt/revert+early0.8",
+    "ffhigh/revert+early0.8",
+    "benign/off",
+    "benign/revert",
+    "benign/revert+early0.8",
+)
 #: Window-probability levels of the early-detection replay (the profile's threshold is 0.88).
 EARLY_P = (0.5, 0.6, 0.7, 0.8)
 
@@ -78,19 +91,25 @@ def early_detection(run: ProtectRun, profile: Path) -> dict[str, Any]:
 def _one(job: tuple[str, str, int, str, float, str]) -> dict[str, Any]:
     recipe, protect, k, profile, speedup, tmp = job
     gcs_revert = None
+    daemon_args: tuple[str, ...] = ()
+    spec = protect
     if protect.startswith("gcs:"):  # oracle: the ground station reverts after a fixed delay
         gcs_revert = float(protect.split(":", 1)[1])
+    elif "+early" in protect:  # the early trigger, in a 2 s window
+        spec, level = protect.split("+early")
+        daemon_args = ("--protect-early-p", level, "--protect-window-s", "2")
     t0 = time.monotonic()
     folder = Path(tmp) / f"{recipe}-{protect.replace(':', '_')}-{k}"
     folder.mkdir(parents=True, exist_ok=True)
     try:
         run = fly_recipe(
             recipe,
-            None if protect == "off" or gcs_revert is not None else protect,
+            None if protect == "off" or gcs_revert is not None else spec,
             Path(profile),
             folder,
             speedup=speedup,
             gcs_revert_after_s=gcs_revert,
+            daemon_args=daemon_args,
         )
     except AssertionError as e:  # the autopilot did not fly as asked: reported, not counted
         return {"recipe": recipe, "protect": protect, "k": k, "error": str(e)[:200]}
@@ -179,6 +198,26 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cmd: str) -> st
             f"| {len(acted)} ({oks}) | {_range([r['action_delay_s'] for r in g])} "
             f"| {_range([r['max_tilt'] for r in g])} | {sum(r['false_warnings'] for r in g)} |"
         )
+    lines += [
+        "",
+        "Early detection, offline: the ESC rows the ground station heard replayed through a "
+        "fresh `StreamMonitor` of the same profile (runs without protection). First sample "
+        "after the change whose largest detector-window probability reaches p, s after the "
+        "change; and the largest probability while flying before the change (nominal flight).",
+        "",
+        "| recipe | n | " + " | ".join(f"p >= {p:g}" for p in EARLY_P) + " | max p before change |",
+        "|---|---|" + "---|" * (len(EARLY_P) + 1),
+    ]
+    for recipe in sorted({r["recipe"] for r in ok}):
+        g = [r for r in ok if r["recipe"] == recipe and r["protect"] == "off" and "early_0.5" in r]
+        if not g:
+            continue
+        cols = [_range([r[f"early_{p:g}"] for r in g]) for p in EARLY_P]
+        lines.append(
+            f"| {recipe} | {len(g)} | "
+            + " | ".join(cols)
+            + f" | {_range([r['max_p_before_change'] for r in g])} |"
+        )
     if bad:
         lines += ["", "Runs that did not fly as asked (not counted):", ""]
         lines += [f"- {r['recipe']} {r['protect']} #{r['k']}: {r['error']}" for r in bad]
@@ -205,6 +244,13 @@ def main() -> int:
     )
     ap.add_argument("--recipes", default="ffhigh,p2filt,p1filt,none")
     ap.add_argument("--protect", default="off,revert", help="comma list: off, revert, mode:NAME")
+    ap.add_argument(
+        "--extra",
+        default=",".join(EXTRA_CELLS),
+        help="more recipe/protect cells: mode:NAME, gcs:D (the ground station reverts D s after "
+        "the change: how early a revert must come), revert+earlyP (--protect-early-p P in a 2 s "
+        "window); '' for none",
+    )
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--speedup", type=float, default=4.0)
     ap.add_argument("--workers", type=int, default=2, help="flights in parallel (one -I each)")
@@ -212,11 +258,13 @@ def main() -> int:
     args = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="cbefore-sitl-protect-")
     profile = calibrate_profile(NOMINAL_TLOG, Path(tmp) / "sitl_quadplus.json")
+    cells = [(r, p) for r in args.recipes.split(",") for p in args.protect.split(",")]
+    if args.extra:
+        cells += [tuple(c.split("/", 1)) for c in args.extra.split(",")]  # type: ignore[misc]
     jobs = [
         (recipe, protect, k, str(profile), args.speedup, tmp)
         for k in range(args.runs)
-        for recipe in args.recipes.split(",")
-        for protect in args.protect.split(",")
+        for recipe, protect in cells
     ]
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(args.workers) as pool:

@@ -228,3 +228,20 @@ def test_daemon_reverts_on_the_fake_autopilot(profile_file: Any, daemons: Any) -
     prot = [e for e in events if e["event"] == "protect" and e["what"] in ("revert", "outcome")]
     assert [e["what"] for e in prot] == ["revert", "outcome"] and prot[1]["ok"] is True
     assert events[-1]["protect"] == {"actions": 1, "failures": 0}
+
+
+def test_early_trigger_acts_before_the_forecast(profile: cbefore.Profile) -> None:
+    """``early_p``: within the window the revert comes once the largest window probability
+    reaches it, before the forecast; outside the window (no change) a high probability does
+    nothing."""
+    base = ProtectConfig(action="revert", good_after_s=2.0)
+    late, _ = _run(profile, base, change_at=6.0)
+    early, _ = _run(profile, ProtectConfig(action="revert", good_after_s=2.0, early_p=0.5), 6.0)
+    t_late = next(t for t, a in late if isinstance(a, ParamSet))
+    t_early = next(t for t, a in early if isinstance(a, ParamSet))
+    fc = next(t for t, s, _ in state_changes(early) if s in ("forecast", "loc"))
+    assert t_early < fc and t_early < t_late, (t_early, fc, t_late)
+    quiet, _ = _run(profile, ProtectConfig(action="revert", good_after_s=2.0, early_p=0.5), None)
+    assert not [a for _, a in quiet if isinstance(a, ParamSet)]
+    with pytest.raises(ConfigError, match="early-p"):
+        ProtectConfig(action="revert", early_p=1.5)

@@ -3,8 +3,8 @@
 :func:`fly_recipe` starts the real SITL (:func:`support.sitl.ardupilot`), the real daemon
 (``cbefore monitor``, optionally ``--protect ...``) on the autopilot's second link, flies a
 take-off, a hover and position steps (nominal, so the daemon learns known-good values), then
-sets the recipe's parameters from the ground station (``support.sitl.ARDUPILOT_RECIPES``, as
-``../shared/sitl/fly.py``) and keeps commanding position steps for ``watch_s`` of flight time.
+sets the recipe's parameters from the ground station (:data:`RECIPES`: ``support.sitl.ARDUPILOT_RECIPES``
+as ``../shared/sitl/fly.py``, and a benign retune) and keeps commanding position steps for ``watch_s`` of flight time.
 
 Everything is timed on the autopilot's clock (ATTITUDE ``time_boot_ms``, :attr:`Gcs.tb`):
 the change, loss of control (|roll| or |pitch| > 90 deg, paper eq. 1), a crash (LOC, or below
@@ -24,11 +24,17 @@ from typing import Any
 from support import sitl
 from support.harness import Daemon, read_event_log
 
-__all__ = ["ALT", "IDLE_RPM", "ProtectRun", "calibrate_profile", "fly_recipe"]
+__all__ = ["ALT", "IDLE_RPM", "RECIPES", "ProtectRun", "calibrate_profile", "fly_recipe"]
 
 ALT = 10.0
 MOVES = [(20.0, 0.0), (20.0, 20.0), (0.0, 0.0)]  # position steps (north, east), m
 WATCH_MOVES = [(15.0, 0.0), (0.0, 15.0), (0.0, 0.0), (-15.0, 0.0)]
+#: The SITL recipes, plus ``benign``: a small retune (rate P 0.135 -> 0.15, +11 %) that flies
+#: fine, for counting protective actions after a change that was not the problem.
+RECIPES: dict[str, list[tuple[str, float]]] = {
+    **sitl.ARDUPILOT_RECIPES,
+    "benign": [("ATC_RAT_RLL_P", 0.15), ("ATC_RAT_PIT_P", 0.15)],
+}
 #: ArduCopter never commands less than MOT_SPIN_MIN 0.15 in flight: 0.15 x SIM_VIB_MOT_MAX 250
 #: x 60 rpm in SITL; the activity gate below it keeps the landing spool-down out.
 IDLE_RPM = 0.15 * 250 * 60
@@ -110,7 +116,7 @@ def fly_recipe(
     args = ["--profile", str(profile), *daemon_args]
     if protect is not None:
         args += ["--protect", protect]
-    changes = sitl.ARDUPILOT_RECIPES[recipe]
+    changes = RECIPES[recipe]
     names = {n for n, _ in changes}
     with sitl.ardupilot(
         tmp / f"{recipe}-{protect or 'off'}", speedup=speedup, instance=instance

@@ -165,6 +165,14 @@ def register(subparsers: Any) -> None:
         "MC_ROLLRATE/PITCHRATE/YAWRATE_P/I/D/FF/K)",
     )
     prot.add_argument(
+        "--protect-early-p",
+        type=float,
+        metavar="P",
+        help="also act within the window as soon as the largest detector-window probability "
+        "reaches P (below the profile's threshold: earlier than the forecast, and more "
+        "false actions after a benign change; docs/results/sitl_protect.md)",
+    )
+    prot.add_argument(
         "--protect-good-s",
         type=float,
         default=5.0,
@@ -224,6 +232,7 @@ def _protect_config(args: argparse.Namespace) -> ProtectConfig | None:
         window_s=args.protect_window_s,
         good_after_s=args.protect_good_s,
         params=params,
+        early_p=args.protect_early_p,
     )
 
 

@@ -283,6 +283,14 @@ class DaemonCore:
             self.protector = Protector(cfg.protect, v)
             self._protect(self.protector.start(now), now, out)
 
+    def _p_max(self) -> float | None:
+        """The largest window probability of the last step while monitoring, else None."""
+        r = self.last_result
+        if r is None or self.state not in ("nominal", "forecast", "loc"):
+            return None
+        probs = [p for p in r.window_probability if math.isfinite(p)]
+        return max(probs) if probs else None
+
     def _protect(self, acts: list[Action], now: float, out: list[Action]) -> None:
         """The protector's actions, its STATUSTEXTs through the limiter."""
         for a in acts:
@@ -334,7 +342,7 @@ class DaemonCore:
         self._announce_lasting(now, out)
         t = self.timer.now(now)
         if self.protector is not None and t is not None:
-            acts = self.protector.on_state(self.state, self.reason, now, t)
+            acts = self.protector.on_state(self.state, self.reason, now, t, self._p_max())
             self._protect(acts, now, out)
         limiting = self.stream.limiting_rate_hz
         if self.state == "degraded" and self.reason == "too_slow":

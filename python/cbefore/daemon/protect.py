@@ -14,6 +14,11 @@ acts once per episode:
   ArduCopter and PX4 mode tables), then waits for its COMMAND_ACK the same way; a refusal is a
   reported failure.
 
+With ``early_p`` (``--protect-early-p``) it also acts, inside the window only, as soon as the
+largest detector-window probability reaches ``early_p`` (below the profile's threshold, so
+before the forecast): the early trigger for changes that diverge faster than the forecast
+comes (docs/results/sitl_protect.md measures it).
+
 An episode ends when the monitor has been nominal for ``good_after_s`` again; a forecast in the
 same episode never acts twice. Every action and outcome is an event-log line (``protect``) and
 a STATUSTEXT; a forecast with no recent change is logged once per episode (``no_action``).
@@ -90,6 +95,9 @@ class ProtectConfig:
     retries: int = 3
     #: Parameters not read yet are requested again this often, (0, 600] s.
     request_s: float = 2.0
+    #: Also act within the window once the largest window probability reaches this, (0, 1);
+    #: None: only on a forecast or LOC.
+    early_p: float | None = None
 
     def __post_init__(self) -> None:
         if self.action not in ("revert", "mode"):
@@ -108,6 +116,8 @@ class ProtectConfig:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and lo < v <= hi):
                 raise ConfigError(f"protect {name} must be > {lo:g} and <= {hi:g}, got {v:g}")
+        if self.early_p is not None and not 0.0 < self.early_p < 1.0:
+            raise ConfigError(f"--protect-early-p must be in (0, 1), got {self.early_p:g}")
         if not 1 <= self.retries <= 10:
             raise ConfigError(f"protect retries must be 1..10, got {self.retries}")
         if self.params is not None and not self.params:
@@ -220,9 +230,12 @@ class Protector:
         answer = mav.enum_name("MAV_RESULT", result) or str(result)
         return self._outcome(now, False, f"mode {self.config.mode} refused: {answer}")
 
-    def on_state(self, state: str, reason: str | None, now: float, t: float) -> list[Action]:
-        """The daemon's (shown) state at local ``now``, monitor time ``t``: known-good values,
-        episodes, the trigger."""
+    def on_state(
+        self, state: str, reason: str | None, now: float, t: float, p_max: float | None = None
+    ) -> list[Action]:
+        """The daemon's (shown) state at local ``now``, monitor time ``t``, with the largest
+        window probability ``p_max`` of the last step: known-good values, episodes, the
+        trigger."""
         out: list[Action] = []
         if self.tracker.on_state(state, reason, t):
             good = dict(self.tracker.good)
@@ -231,11 +244,13 @@ class Protector:
         if self.tracker.nominal_for(t) >= self.config.good_after_s:
             self.acted = False
             self._no_action_said = False
-        if state not in _WARNING_STATES or self.acted:
+        early = self.config.early_p
+        early_hit = early is not None and p_max is not None and p_max >= early
+        if (state not in _WARNING_STATES and not early_hit) or self.acted:
             return out
         last = self.tracker.last_change
         if last is None or t - last > self.config.window_s:
-            if not self._no_action_said:
+            if not self._no_action_said and state in _WARNING_STATES:
                 self._no_action_said = True
                 since = None if last is None or not math.isfinite(last) else t - last
                 rec = {"event": "protect", "mono": now, "what": "no_action", "state": state}
