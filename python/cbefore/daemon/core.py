@@ -284,9 +284,10 @@ class DaemonCore:
             self._protect(self.protector.start(now), now, out)
 
     def _p_max(self) -> float | None:
-        """The largest window probability of the last step while monitoring, else None."""
+        """The largest finite window probability of the monitor's last step while the input is
+        usable, else None (whatever the shown state: a flat-signal hold must not hide it)."""
         r = self.last_result
-        if r is None or self.state not in ("nominal", "forecast", "loc"):
+        if r is None or self.link_lost or self.stream.health != "ok":
             return None
         probs = [p for p in r.window_probability if math.isfinite(p)]
         return max(probs) if probs else None
