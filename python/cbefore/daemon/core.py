@@ -28,7 +28,13 @@ from cbefore.daemon.events import state_record
 from cbefore.daemon.protect import Protector
 from cbefore.daemon.requester import StreamRequester
 from cbefore.daemon.shown import Announcer
-from cbefore.daemon.states import check_wire_codes, heartbeat_status, named_values, state_code
+from cbefore.daemon.states import (
+    check_wire_codes,
+    heartbeat_status,
+    largest_probability,
+    named_values,
+    state_code,
+)
 from cbefore.daemon.texts import no_esc_notice, rate_notice, refused_notice, state_message
 from cbefore.daemon.vehicle import Vehicle, VehicleFinder
 from cbefore.events import StateEventBuilder
@@ -123,7 +129,7 @@ class DaemonCore:
                 self.requester.restart()
         if self.protector is not None and mtype in ("PARAM_VALUE", "COMMAND_ACK"):
             t = self.timer.now(now)
-            self._protect(self.protector.on_message(msg, mtype, now, t), now, out)
+            out += self.announcer.route(self.protector.on_message(msg, mtype, now, t), now)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
         elif mtype == "HEARTBEAT":
@@ -223,7 +229,7 @@ class DaemonCore:
                         out.append(Notice(f"no COMMAND_ACK for SET_MESSAGE_INTERVAL({name})"))
             self._no_esc_check(now, out)
             if self.protector is not None and not self.link_lost:
-                self._protect(self.protector.poll(now), now, out)
+                out += self.announcer.route(self.protector.poll(now), now)
         self._update_state(now, out)
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + cfg.heartbeat_s, now)
@@ -281,26 +287,7 @@ class DaemonCore:
         out.extend(self.requester.poll(now, False))
         if cfg.protect is not None:
             self.protector = Protector(cfg.protect, v)
-            self._protect(self.protector.start(now), now, out)
-
-    def _p_max(self) -> float | None:
-        """The largest finite window probability of the monitor's last step while the input is
-        usable, else None (whatever the shown state: a flat-signal hold must not hide it)."""
-        r = self.last_result
-        if r is None or self.link_lost or self.stream.health != "ok":
-            return None
-        probs = [p for p in r.window_probability if math.isfinite(p)]
-        return max(probs) if probs else None
-
-    def _protect(self, acts: list[Action], now: float, out: list[Action]) -> None:
-        """The protector's actions, its STATUSTEXTs through the limiter."""
-        for a in acts:
-            if isinstance(a, StatusText):
-                st = self.limiter.submit(now, f"protect:{a.text}", a)
-                if st is not None:
-                    out.append(st)
-            else:
-                out.append(a)
+            out += self.announcer.route(self.protector.start(now), now)
 
     def _push(self, t: float, rpm: Any, now: float, out: list[Action]) -> None:
         self.counters["vectors"] += 1
@@ -310,7 +297,6 @@ class DaemonCore:
         results, _outcome = self.stream.push(t, rpm, armed)
         if results:
             self.last_result = results[-1]
-            # a state change inside a burst is announced too
             # a state change inside a burst is announced too (unless the input overrides)
             if self.stream.health == "ok" and not self.link_lost:
                 for r in results[:-1]:
@@ -338,13 +324,19 @@ class DaemonCore:
         if state != self.state or reason != self.reason:
             self._set_state(state, reason, now, out, r)
 
+    @property
+    def _shown(self) -> tuple[str, str | None]:
+        return (self.state, self.reason)
+
     def _update_state(self, now: float, out: list[Action]) -> None:
         self._show(self._derive(now), now, out, self.last_result)
         self._announce_lasting(now, out)
         t = self.timer.now(now)
         if self.protector is not None and t is not None:
-            acts = self.protector.on_state(self.state, self.reason, now, t, self._p_max())
-            self._protect(acts, now, out)
+            # the monitor's own probabilities, whatever the shown state (a flat hold)
+            usable = not self.link_lost and self.stream.health == "ok"
+            p = largest_probability(self.last_result) if usable else None
+            out += self.announcer.route(self.protector.on_state(*self._shown, now, t, p), now)
         limiting = self.stream.limiting_rate_hz
         if self.state == "degraded" and self.reason == "too_slow":
             if not self._rate_reported and limiting is not None:

@@ -24,23 +24,12 @@ from typing import Any
 
 import cbefore
 from cbefore import mavlink_ids as mav
-from cbefore.daemon.actions import (
-    Action,
-    Event,
-    Fatal,
-    Heartbeat,
-    NamedValue,
-    Notice,
-    ParamRequestRead,
-    ParamSet,
-    SetMessageInterval,
-    SetMode,
-    StatusText,
-)
+from cbefore.daemon.actions import Action, Event, Fatal, Notice, StatusText
 from cbefore.daemon.config import DaemonConfig, DaemonConfigError, check_range
 from cbefore.daemon.core import DaemonCore
 from cbefore.daemon.events import EventLog, summary_record
 from cbefore.daemon.link import UDP_RCVBUF_BYTES, Link, LinkClosed, LinkSpec
+from cbefore.daemon.wire import send_action
 from cbefore.errors import ConfigError
 
 __all__ = ["LatencyHistogram", "RunnerOptions", "run_daemon"]
@@ -226,60 +215,9 @@ class _Runner:
         if v is not None and self.opts.source_system is None:
             out.srcSystem = v.sysid
         try:
-            if isinstance(a, StatusText):
-                out.statustext_send(a.severity, a.text.encode("ascii"))
+            ms = int((time.monotonic() - self.start) * 1000)
+            if send_action(out, a, ms) and isinstance(a, StatusText):
                 self.last_sent_mono = time.monotonic()
-            elif isinstance(a, NamedValue):
-                ms = int((time.monotonic() - self.start) * 1000) & 0xFFFFFFFF
-                out.named_value_float_send(ms, a.name.encode("ascii"), a.value)
-            elif isinstance(a, Heartbeat):
-                out.heartbeat_send(
-                    mav.MAV_TYPE_ONBOARD_CONTROLLER,
-                    mav.MAV_AUTOPILOT_INVALID,
-                    0,
-                    a.custom_mode,
-                    a.system_status,
-                )
-            elif isinstance(a, SetMessageInterval):
-                out.command_long_send(
-                    a.target_system,
-                    a.target_component,
-                    mav.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    0,
-                    float(a.message_id),
-                    float(a.interval_us),
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
-            elif isinstance(a, ParamRequestRead):
-                out.param_request_read_send(
-                    a.target_system, a.target_component, a.name.encode("ascii"), -1
-                )
-            elif isinstance(a, ParamSet):
-                out.param_set_send(
-                    a.target_system,
-                    a.target_component,
-                    a.name.encode("ascii"),
-                    a.value,
-                    a.param_type,
-                )
-            elif isinstance(a, SetMode):
-                out.command_long_send(
-                    a.target_system,
-                    a.target_component,
-                    mav.MAV_CMD_DO_SET_MODE,
-                    0,
-                    float(a.base_mode),
-                    float(a.custom_mode),
-                    float(a.custom_sub_mode),
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
         except OSError as e:
             if self.opts.spec.reconnects:
                 raise LinkClosed(str(e)) from e

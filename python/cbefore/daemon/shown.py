@@ -135,6 +135,16 @@ class Announcer:
         """Through the limiter: the STATUSTEXT to send now, or None."""
         return self.limiter.submit(now, key, StatusText(severity, text))
 
+    def route(self, actions: list[Any], now: float) -> list[Any]:
+        """``actions`` with each STATUSTEXT passed through the limiter (keyed by its text)."""
+        out = []
+        for a in actions:
+            if isinstance(a, StatusText):
+                a = self.limiter.submit(now, f"text:{a.text}", a)
+            if a is not None:
+                out.append(a)
+        return out
+
     def changed(
         self, reason: str | None, message: tuple[int, str, str], now: float
     ) -> StatusText | None:

@@ -30,6 +30,7 @@ __all__ = [
     "WIRE_CODES",
     "check_wire_codes",
     "heartbeat_status",
+    "largest_probability",
     "named_values",
     "state_code",
 ]
@@ -80,6 +81,14 @@ def heartbeat_status(state: str) -> int:
     }[state]
 
 
+def largest_probability(result: cbefore.StepResult | None) -> float | None:
+    """The largest finite detector-window probability of ``result`` (None: none)."""
+    if result is None:
+        return None
+    probs = [x for x in result.window_probability if math.isfinite(x)]
+    return max(probs) if probs else None
+
+
 def named_values(state: str, result: cbefore.StepResult | None) -> list[NamedValue]:
     """The NAMED_VALUE_FLOATs of daemon ``state`` with the monitor's last step ``result``:
     ``cbf_dtloc`` (time to LOC, s; -1 when none), ``cbf_p`` (largest window probability, 0
@@ -89,8 +98,7 @@ def named_values(state: str, result: cbefore.StepResult | None) -> list[NamedVal
     if result is not None and state in ("forecast", "loc", "nominal"):
         d = result.dt_loc_s
         dt = float(d) if d is not None and math.isfinite(d) else -1.0
-        probs = [x for x in result.window_probability if math.isfinite(x)]
-        p = max(probs) if probs else 0.0
+        p = largest_probability(result) or 0.0
     return [
         NamedValue("cbf_dtloc", dt),
         NamedValue("cbf_p", p),

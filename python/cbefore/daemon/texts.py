@@ -26,17 +26,18 @@ def _fmt_hz(x: float | None) -> str:
 
 #: The STATUSTEXT (severity, text) of a state's reason, where the reason changes what is said.
 #: Every core reason (``cbefore.REASON_NAMES``) that a state can carry has its own true text;
-#: ``link_lost`` and ``no_telemetry`` are the daemon's own reasons. Texts are <= 50 characters.
-_REASON_TEXTS: dict[str, tuple[int, str]] = {
-    "gap": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: telemetry gap"),
-    "link_lost": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: link lost"),
-    "no_telemetry": (mav.MAV_SEVERITY_WARNING, "cbefore: no ESC telemetry, waiting"),
-    "invalid_input": (mav.MAV_SEVERITY_WARNING, "cbefore: rpm unusable (<0/NaN): NOT monitored"),
-    "non_finite_input": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: non-finite rpm"),
-    "flat_signal": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: flat/quantised rpm"),
-    "detector_lost": (mav.MAV_SEVERITY_NOTICE, "cbefore: degraded: detector has no output"),
+#: ``link_lost`` and ``no_telemetry`` are the daemon's own reasons. Texts are <= 50 characters;
+#: the severity is a MAV_SEVERITY name, resolved on use (importing must not load the dialect).
+_REASON_TEXTS: dict[str, tuple[str, str]] = {
+    "gap": ("NOTICE", "cbefore: degraded: telemetry gap"),
+    "link_lost": ("NOTICE", "cbefore: degraded: link lost"),
+    "no_telemetry": ("WARNING", "cbefore: no ESC telemetry, waiting"),
+    "invalid_input": ("WARNING", "cbefore: rpm unusable (<0/NaN): NOT monitored"),
+    "non_finite_input": ("NOTICE", "cbefore: degraded: non-finite rpm"),
+    "flat_signal": ("NOTICE", "cbefore: degraded: flat/quantised rpm"),
+    "detector_lost": ("NOTICE", "cbefore: degraded: detector has no output"),
     "rotors_stopped": (
-        mav.MAV_SEVERITY_WARNING,
+        "WARNING",
         "cbefore: rotors stopped while armed: NOT monitored",
     ),
 }
@@ -50,6 +51,10 @@ _INACTIVE_TEXTS = {
     "settling": "cbefore: inactive (settling)",
     "no_data": "cbefore: inactive (no data yet)",
 }
+
+
+def _severity(name: str) -> int:
+    return int(getattr(mav, f"MAV_SEVERITY_{name}"))
 
 
 def state_message(
@@ -68,15 +73,13 @@ def state_message(
         return mav.MAV_SEVERITY_WARNING, f"cbefore: LOC in {dt}", "forecast"
     if reason == "rotors_stopped":  # warming_up or degraded: either way not monitored
         sev, text = _REASON_TEXTS[reason]
-        return sev, text, "rotors_stopped"
+        return _severity(sev), text, "rotors_stopped"
     if state == "degraded":
         if reason == "too_slow":
             text = f"cbefore: ESC {_fmt_hz(measured_hz)}Hz < {_fmt_hz(required_hz)}Hz needed"
             return mav.MAV_SEVERITY_WARNING, text, "degraded:too_slow"
-        sev, text = _REASON_TEXTS.get(
-            reason or "", (mav.MAV_SEVERITY_NOTICE, f"cbefore: degraded: {reason}"[:50])
-        )
-        return sev, text, f"degraded:{reason}"
+        sev, text = _REASON_TEXTS.get(reason or "", ("NOTICE", f"cbefore: degraded: {reason}"[:50]))
+        return _severity(sev), text, f"degraded:{reason}"
     if state == "warming_up":
         return (
             mav.MAV_SEVERITY_INFO,
