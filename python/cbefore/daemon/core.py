@@ -315,7 +315,7 @@ class DaemonCore:
             found = self.vehicle_found_at if self.vehicle_found_at is not None else now
             if now - found > self.config.no_esc_warn_s:
                 return ("degraded", "no_telemetry")
-            return ("waiting", "no_data")
+            return ("waiting", None)  # as before the vehicle was heard: no state change
         state, reason = self.stream.status
         return (state, reason)
 
