@@ -54,6 +54,14 @@ _WARNING_STATES = ("forecast", "loc")
 _REQUEST_ROUNDS = 3
 
 
+def _link() -> Any:
+    """The daemon's link dialect (loaded once the link decoded anything): MAV_CMD_DO_SET_MODE
+    and MAV_PARAM_TYPE are not among the enums ``cbefore.mavlink_ids`` vendors."""
+    from cbefore.sources._dialect import load_link_dialect
+
+    return load_link_dialect()
+
+
 def mode_numbers(name: str, kind: str, mav_type: int) -> tuple[int, int, int] | None:
     """(base_mode, custom_mode, custom_sub_mode) of mode ``name`` for MAV_CMD_DO_SET_MODE on an
     autopilot ``kind`` (``px4``, else ArduPilot) of MAV_TYPE ``mav_type``; None when unknown."""
@@ -195,7 +203,7 @@ class Protector:
         if mtype == "PARAM_VALUE":
             name, value = str(msg.param_id), float(msg.param_value)
             return self._on_param_value(name, value, int(msg.param_type), now, t)
-        if mtype == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_DO_SET_MODE:
+        if mtype == "COMMAND_ACK" and int(msg.command) == _link().MAV_CMD_DO_SET_MODE:
             return self._on_mode_ack(int(msg.result), now)
         return []
 
@@ -303,7 +311,7 @@ class Protector:
         return out
 
     def _param_set(self, name: str, value: float) -> ParamSet:
-        ptype = self.tracker.types.get(name, mav.MAV_PARAM_TYPE_REAL32)
+        ptype = self.tracker.types.get(name, _link().MAV_PARAM_TYPE_REAL32)
         return ParamSet(*self._target(), name, value, ptype)
 
     def _set_mode(self, now: float, since: float) -> list[Action]:

@@ -18,6 +18,7 @@ from cbefore.daemon.actions import (
     SetMode,
     StatusText,
 )
+from cbefore.sources._dialect import load_link_dialect
 
 __all__ = ["send_action"]
 
@@ -53,7 +54,7 @@ def send_action(out: Any, a: Action, uptime_ms: int) -> bool:
         )
     elif isinstance(a, SetMode):
         _command_long(
-            out, a.target_system, a.target_component, mav.MAV_CMD_DO_SET_MODE, a.base_mode,
+            out, a.target_system, a.target_component, load_link_dialect().MAV_CMD_DO_SET_MODE, a.base_mode,
             a.custom_mode, a.custom_sub_mode,
         )  # fmt: skip
     else:

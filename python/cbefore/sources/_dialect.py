@@ -60,6 +60,10 @@ LINK_MESSAGES = (
     "COMMAND_ACK",
     "STATUSTEXT",
     "NAMED_VALUE_FLOAT",
+    # --protect (cbefore.daemon.protect): parameters read, set and echoed
+    "PARAM_VALUE",
+    "PARAM_SET",
+    "PARAM_REQUEST_READ",
 )
 
 #: The enums of the link dialect: those pymavlink's ``mavutil`` reads from its dialect
@@ -75,6 +79,7 @@ LINK_ENUMS = (
     "MAV_STATE",
     "MAV_RESULT",
     "MAV_SEVERITY",
+    "MAV_PARAM_TYPE",
 )
 
 _LOCK = threading.Lock()
