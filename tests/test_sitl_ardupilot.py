@@ -106,12 +106,6 @@ def test_nominal_flight_has_no_gap(nominal: sitl.Flight) -> None:
     assert not [e for e in nominal.events if e["event"] == "link" and not e["up"]]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 15 item 2: SITL's flat/quantised rpm differences degrade the monitor with no "
-    "reason in the event log and the STATUSTEXT 'degraded: telemetry gap'; helper daemon is "
-    "fixing the flat-signal message (remove this mark when that lands)",
-)
 def test_nominal_flight_degraded_states_name_their_true_reason(nominal: sitl.Flight) -> None:
     degraded = [e for e in nominal.states() if e["state"] == "degraded"]
     named = [e["reason"] for e in degraded]
@@ -269,12 +263,6 @@ def test_zero_rpm_stream_arrives_while_flying(zero_rpm: sitl.Flight) -> None:
     assert not [e for e in zero_rpm.states() if e["state"] in ("forecast", "loc", "nominal")]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 15 item 3: with rpm 0 while armed the daemon stays silent (inactive/warming "
-    "up); helper daemon is adding the rotors-stopped 'not monitored' message (remove this "
-    "mark when that lands)",
-)
 def test_zero_rpm_daemon_says_not_monitored(zero_rpm: sitl.Flight) -> None:
     reasons = [e["reason"] for e in zero_rpm.states()]
     assert "rotors_stopped" in reasons, reasons
