@@ -9,7 +9,8 @@ local time onto it (:class:`~cbefore.daemon.clock.SenderTimer`), so no clock is 
 
 It puts together the pieces of the package: :mod:`~cbefore.daemon.vehicle` (which HEARTBEAT is
 the autopilot), :mod:`~cbefore.daemon.requester` (stream requests and ACKs),
-:mod:`~cbefore.daemon.limiter` (STATUSTEXT rate), :mod:`~cbefore.daemon.texts` (what is said),
+:mod:`~cbefore.daemon.shown` (when it is said: holds, repeats, the STATUSTEXT limiter),
+:mod:`~cbefore.daemon.texts` (what is said),
 :mod:`~cbefore.daemon.states` (state codes on the wire) and :mod:`~cbefore.daemon.config`.
 """
 
@@ -23,12 +24,20 @@ from cbefore import mavlink_ids as mav
 from cbefore.daemon.actions import Action, Event, Heartbeat, NamedValue, Notice, StatusText
 from cbefore.daemon.clock import AutopilotClock, SenderTimer
 from cbefore.daemon.config import DaemonConfig
-from cbefore.daemon.events import finite, state_record
-from cbefore.daemon.limiter import StatusTextLimiter
+from cbefore.daemon.events import state_record
+from cbefore.daemon.protect import Protector
 from cbefore.daemon.requester import StreamRequester
-from cbefore.daemon.states import check_wire_codes, heartbeat_status, named_values, state_code
+from cbefore.daemon.shown import Announcer
+from cbefore.daemon.states import (
+    check_wire_codes,
+    heartbeat_status,
+    largest_probability,
+    named_values,
+    state_code,
+)
 from cbefore.daemon.texts import no_esc_notice, rate_notice, refused_notice, state_message
 from cbefore.daemon.vehicle import Vehicle, VehicleFinder
+from cbefore.events import StateEventBuilder
 from cbefore.sources.mavlink import EscAssembler
 
 __all__ = ["DaemonCore"]
@@ -45,6 +54,7 @@ _COUNTERS = (
     "gaps_by_timer",
     "acks",
     "link_losses",
+    "repeats",
 )
 _ESC_TYPES = frozenset(
     {"ESC_STATUS", "ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8", "ESC_TELEMETRY_9_TO_12"}
@@ -59,16 +69,17 @@ class DaemonCore:
         self.profile = profile
         self.config = config
         self.stream = cbefore.StreamMonitor(profile, max_gap_s=config.max_gap_s)
+        self.events = StateEventBuilder(profile)
+        self.announcer = Announcer(config)
+        self.limiter = self.announcer.limiter
         self.n_motors = profile.layout.motor_count
         self.assembler = EscAssembler(self.n_motors)
         self.timer = SenderTimer()
         self.autopilot_clock = AutopilotClock()
-        self.limiter = StatusTextLimiter(
-            config.statustext_burst, config.statustext_refill_s, config.statustext_dedupe_s
-        )
         self.finder = VehicleFinder(self.n_motors, profile.layout.name)
         self.vehicle: Vehicle | None = None
         self.requester: StreamRequester | None = None
+        self.protector: Protector | None = None
         self.started = now
         self.state = "waiting"
         self.reason: str | None = None
@@ -81,6 +92,7 @@ class DaemonCore:
         self.link_lost = False
         self._link_closed = False  # link_lost because the runner saw the connection close
         self.ever_esc = False
+        self._rotors_zero = False  # the last rpm vector was all exactly 0
         self._last_no_esc_notice = -math.inf
         self._next_hb = now
         self._next_nv = now
@@ -116,6 +128,9 @@ class DaemonCore:
             self._link_closed = False
             if self.requester is not None:
                 self.requester.restart()
+        if self.protector is not None and mtype in ("PARAM_VALUE", "COMMAND_ACK"):
+            t = self.timer.now(now)
+            out += self.announcer.route(self.protector.on_message(msg, mtype, now, t), now)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
         elif mtype == "HEARTBEAT":
@@ -214,6 +229,8 @@ class DaemonCore:
                         name = mav.message_name(mid)
                         out.append(Notice(f"no COMMAND_ACK for SET_MESSAGE_INTERVAL({name})"))
             self._no_esc_check(now, out)
+            if self.protector is not None and not self.link_lost:
+                out += self.announcer.route(self.protector.poll(now), now)
         self._update_state(now, out)
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + cfg.heartbeat_s, now)
@@ -269,51 +286,65 @@ class DaemonCore:
         rec.update(autopilot=v.kind, mav_type=v.mav_type, esc_messages=names, rate_hz=rate)
         out.append(Event(rec))
         out.extend(self.requester.poll(now, False))
+        if cfg.protect is not None:
+            self.protector = Protector(cfg.protect, v)
+            out += self.announcer.route(self.protector.start(now), now)
 
     def _push(self, t: float, rpm: Any, now: float, out: list[Action]) -> None:
         self.counters["vectors"] += 1
         self.ever_esc = True
+        self._rotors_zero = all(float(x) == 0.0 for x in rpm)
         self.timer.sample(t, now)
         armed = self.vehicle.armed if self.vehicle is not None else None
         results, _outcome = self.stream.push(t, rpm, armed)
         if results:
             self.last_result = results[-1]
-            # a state change inside a burst is announced too
-            for r in results[:-1]:
-                if r.state != self.state and not self._overlay():
-                    self._set_state(r.state, None, now, out, r)
+            # a state change inside a burst is announced too (unless the input overrides)
+            if self.stream.health == "ok" and not self.link_lost:
+                for r in results[:-1]:
+                    self._show((r.state, r.reason), now, out, r)
         self._update_state(now, out)
 
-    def _overlay(self) -> tuple[str, str | None] | None:
-        """A degraded reason that overrides the monitor's own state, if any."""
-        if self.link_lost:
-            return ("degraded", "link_lost")
-        h = self.stream.health
-        if h in ("too_slow", "gap"):
-            return ("degraded", h)
-        return None
-
     def _derive(self, now: float) -> tuple[str, str | None]:
+        """The daemon's (state, reason) before the flat hold: the link and the vehicle, then
+        the stream's status (the monitor's, or degraded with the input's reason: gap, too
+        slow, invalid input)."""
         if self.vehicle is None:
             return ("waiting", None)
-        ov = self._overlay()
-        if ov is not None:
-            return ov
+        if self.link_lost:
+            return ("degraded", "link_lost")
         if not self.ever_esc:
             found = self.vehicle_found_at if self.vehicle_found_at is not None else now
             if now - found > self.config.no_esc_warn_s:
                 return ("degraded", "no_telemetry")
-            return ("waiting", None)
-        if self.last_result is None:
-            return ("inactive", None)
-        return (self.last_result.state, None)
+            return ("waiting", None)  # as before the vehicle was heard: no state change
+        state, reason = self.stream.status
+        if reason == "idle" and self.vehicle.armed and self._rotors_zero:
+            # the core's rotors_stopped needs the gate open; with an idle-speed gate it says
+            # idle, but armed with every rpm exactly 0 the vehicle is just as unmonitored
+            reason = "rotors_stopped"
+        return (state, reason)
+
+    def _show(self, raw: tuple[str, str | None], now: float, out: list[Action], r: Any) -> None:
+        state, reason = self.announcer.flat_hold.filter((self.state, self.reason), raw, now)
+        if state != self.state or reason != self.reason:
+            self._set_state(state, reason, now, out, r)
+
+    @property
+    def _shown(self) -> tuple[str, str | None]:
+        return (self.state, self.reason)
 
     def _update_state(self, now: float, out: list[Action]) -> None:
-        state, reason = self._derive(now)
-        if state != self.state or (state == "degraded" and reason != self.reason):
-            self._set_state(state, reason, now, out, self.last_result)
+        self._show(self._derive(now), now, out, self.last_result)
+        self._announce_lasting(now, out)
+        t = self.timer.now(now)
+        if self.protector is not None and t is not None:
+            # the monitor's own probabilities, whatever the shown state (a flat hold)
+            usable = not self.link_lost and self.stream.health == "ok"
+            p = largest_probability(self.last_result) if usable else None
+            out += self.announcer.route(self.protector.on_state(*self._shown, now, t, p), now)
         limiting = self.stream.limiting_rate_hz
-        if state == "degraded" and reason == "too_slow":
+        if self.state == "degraded" and self.reason == "too_slow":
             if not self._rate_reported and limiting is not None:
                 self._rate_reported = True
                 req, long = self.stream.required_rate_hz, self.stream.measured_rate_hz
@@ -337,11 +368,12 @@ class DaemonCore:
         sev, text, key = state_message(
             state, reason, dt, self.stream.limiting_rate_hz, self.stream.required_rate_hz
         )
-        st = self.limiter.submit(now, key, StatusText(sev, text))
+        st = self.announcer.changed(reason, (sev, text, key), now)
         if st is not None:
             out.append(st)
         t = self.autopilot_clock.autopilot_time(r.t if r is not None else self.timer.now(now))
         rec = state_record(
+            self.events,
             state=state,
             prev=prev,
             reason=reason,
@@ -358,6 +390,16 @@ class DaemonCore:
         out.append(Event(rec))
         detail = f" ({reason})" if reason else ""
         out.append(Notice(f"state {prev} -> {state}{detail}: {text}"))
+
+    def _announce_lasting(self, now: float, out: list[Action]) -> None:
+        r = self.last_result
+        dt = r.dt_loc_s if r is not None and self.state in ("forecast", "loc") else None
+        st, rec = self.announcer.lasting(self.state, self.reason, dt, now)
+        if st is not None:
+            out.append(st)
+        if rec is not None:
+            self.counters["repeats"] += 1
+            out.append(Event(rec))
 
     def _no_esc_check(self, now: float, out: list[Action]) -> None:
         v = self.vehicle
@@ -379,20 +421,3 @@ class DaemonCore:
             )
             if st is not None:
                 out.append(st)
-
-    def summary(self) -> dict[str, Any]:
-        """Counters for the final log line."""
-        return {
-            "state": self.state,
-            "counters": dict(self.counters),
-            "stream": dict(self.stream.stats),
-            "measured_rate_hz": finite(self.stream.measured_rate_hz),
-            "required_rate_hz": self.stream.required_rate_hz,
-            "assembler": {
-                "emitted": self.assembler.emitted,
-                "incomplete": self.assembler.incomplete,
-                "clock_resets": self.assembler.usec_clock.resets + self.assembler.boot_clock.resets,
-            },
-            "statustext": {"sent": self.limiter.sent, "dropped": self.limiter.dropped},
-            "requests_sent": self.requester.requests_sent if self.requester else 0,
-        }
