@@ -92,7 +92,11 @@ def test_nominal_flight_reaches_nominal_without_warning(nominal: sitl.Flight) ->
     # no forecast or LOC at any time: take-off, hover, position steps, landing
     bad = [e for e in nominal.states() if e["state"] in ("forecast", "loc")]
     assert not bad, [(e["t"], e["state"], e.get("dt_loc")) for e in bad]
-    assert not nominal.daemon_texts(WARNING), nominal.daemon_texts(WARNING)
+    # A too-slow notice states the rate SITL delivered: at --speedup 4 on a loaded 2-core
+    # machine it can dip (128 Hz once, at the stream's start, in a full-suite run). It is not a
+    # false LOC or gap alarm; every other WARNING is.
+    warnings = [w for w in nominal.daemon_texts(WARNING) if "Hz needed" not in w[2]]
+    assert not warnings, warnings
     # the landing ended disarmed and the daemon followed it
     assert states[-1] == "inactive", states[-6:]
     assert m["landed"] > m["moved"] > m["airborne"]
