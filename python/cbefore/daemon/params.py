@@ -48,11 +48,17 @@ ARDUPILOT_RATE_PARAMS: tuple[str, ...] = (
     ),
     "INS_GYRO_FILTER",
 )
-#: PX4 multicopter rate controllers (roll, pitch, yaw): gains, feed-forward and the overall gain.
-PX4_RATE_PARAMS: tuple[str, ...] = tuple(
-    f"MC_{axis}RATE_{term}"
-    for axis in ("ROLL", "PITCH", "YAW")
-    for term in ("P", "I", "D", "FF", "K")
+#: PX4 multicopter rate controllers (roll, pitch, yaw): gains, feed-forward and the overall gain;
+#: and the gyro low-pass (as INS_GYRO_FILTER above: a lowered cutoff with a raised rate P
+#: crashes the PX4 SIH, tests/test_sitl_px4_protect.py, and reverting only the gains leaves
+#: the lag in place).
+PX4_RATE_PARAMS: tuple[str, ...] = (
+    *(
+        f"MC_{axis}RATE_{term}"
+        for axis in ("ROLL", "PITCH", "YAW")
+        for term in ("P", "I", "D", "FF", "K")
+    ),
+    "IMU_GYRO_CUTOFF",
 )
 
 
