@@ -4,10 +4,11 @@ The real daemon (``--preset cinego --layout px4-quadx --rate 100``, as tests/tes
 on PX4's onboard link, the ground station on the GCS link, PX4 at speed factor 4; every time is
 PX4's clock (ATTITUDE ``time_boot_ms``, the daemon's event-log ``t``).
 
-The change: ``IMU_GYRO_CUTOFF`` 3 Hz with ``MC_ROLLRATE_P``/``MC_PITCHRATE_P`` 0.6 (4x), set in
-a hover. Unprotected it oscillates, grows and crashes: |roll| or |pitch| > 90 deg about 1.0 s
-after the change and the ground at ~1.6 s (measured here), with the daemon's forecast ~0.8 s
-after the change. Faster changes get no forecast (``MC_ROLLRATE_P`` -0.3: LOC within 0.5 s;
+The change: ``IMU_GYRO_CUTOFF`` 40 -> 3 Hz with ``MC_ROLLRATE_P``/``MC_PITCHRATE_P`` 0.15 -> 0.8,
+set in a hover. Unprotected it oscillates with growing tilt (40-130 deg) and hits the ground
+1.5-3.2 s after the change (4 of 4 runs while choosing it; once |roll| > 90 deg at 0.96 s),
+the daemon's forecast 0.86-0.95 s after the change. With P 0.6 instead it came down in 4 of 5
+runs only. Faster changes get no forecast (``MC_ROLLRATE_P`` -0.3: LOC within 0.5 s;
 -0.03, or every rate P and D 0: LOC after 1.9 / 2.4 s with the daemon nominal throughout) and
 slower ones do not crash (``MC_ROLLRATE_P`` 8, ``MC_ROLLRATE_K`` 6, ``MC_ROLLRATE_D`` 0.03,
 cutoff 5 Hz with P 0.6 or 1.0: tilt <= 20 deg).
@@ -15,6 +16,11 @@ cutoff 5 Hz with P 0.6 or 1.0: tilt <= 20 deg).
 Flights (module fixtures, torn down even when a test fails): that change without protection,
 with ``--protect revert`` (acts on the forecast), with ``--protect revert --protect-early-p 0.8``
 (acts earlier), and a nominal take-off, hover and landing with ``--protect revert``.
+The early revert comes ~0.2 s after the change, while PX4 may still be saving the change to
+``parameters.bson``: in 1 of 7 such flights PX4 logged "verify: 'IMU_GYRO_CUTOFF' invalid BSON
+value 3.000 (expected 40.000)", "parameter export to parameters.bson failed" and then its clock
+stopped (no more ATTITUDE; a PX4 SITL fault, not the daemon's). That flight is an expected
+failure naming it; any other failure of it fails.
 PX4 carries these parameters as MAV_PARAM_TYPE_REAL32 with the float in ``param_value`` (its
 bytewise encoding matters only for integer parameters), which the tests check.
 """
@@ -36,11 +42,14 @@ from support.harness import Daemon
 
 SPEED = 4.0  # PX4_SIM_SPEED_FACTOR
 #: The destabilising change (module doc).
-CHANGE = [("IMU_GYRO_CUTOFF", 3.0), ("MC_ROLLRATE_P", 0.6), ("MC_PITCHRATE_P", 0.6)]
+CHANGE = [("IMU_GYRO_CUTOFF", 3.0), ("MC_ROLLRATE_P", 0.8), ("MC_PITCHRATE_P", 0.8)]
 REAL32 = 9  # MAV_PARAM_TYPE_REAL32
-#: Crash: LOC (|roll| or |pitch| > 90 deg, paper eq. 1) or this low while armed after the
-#: change (PX4's hover at 2 m wanders between 1.7 and 3.5 m, ../shared/px4-sitl/README.md).
-LOW_M = 0.5
+#: Crash: LOC (|roll| or |pitch| > 90 deg, paper eq. 1) or below the take-off point (SIH's
+#: ground; the unprotected flights went to -0.3 .. -1.3 m) while armed after the change. Not a
+#: higher floor: protected flights dipped to 0.26 m (early revert, tilt 6 deg) and recovered.
+LOW_M = 0.0
+#: PX4's log line when a parameter changed while it saved parameters.bson (module doc).
+PX4_SAVE_STALL = "parameter export to parameters.bson failed"
 
 pytestmark = pytest.mark.skipif(
     not sitl.px4_run_script().is_file(), reason=f"no PX4 SITL at {sitl.PX4_DIR}"
@@ -138,7 +147,16 @@ def reverted(run_dir: Path) -> Iterator[Run]:
 
 @pytest.fixture(scope="module")
 def reverted_early(run_dir: Path) -> Iterator[Run]:
-    yield _fly(run_dir, "revert_early", True, "--protect", "revert", "--protect-early-p", "0.8")
+    try:
+        flight = _fly(
+            run_dir, "revert_early", True, "--protect", "revert", "--protect-early-p", "0.8"
+        )
+    except sitl.SitlError:
+        out = run_dir / "revert_early" / "px4" / "run" / "px4.out"
+        if PX4_SAVE_STALL in (out.read_text(errors="replace") if out.is_file() else ""):
+            pytest.xfail(f"PX4 stopped its clock after {PX4_SAVE_STALL!r} (module doc)")
+        raise
+    yield flight
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +179,7 @@ def test_px4_params_read_at_connect(nominal: Run) -> None:
     assert types == dict.fromkeys(PX4_RATE_PARAMS, REAL32), types
     assert math.isclose(first["MC_ROLLRATE_P"], 0.15, rel_tol=1e-6)
     assert math.isclose(first["MC_PITCHRATE_D"], 0.003, rel_tol=1e-6)
-    assert first["MC_ROLLRATE_K"] == 1.0 and first["IMU_GYRO_CUTOFF"] > 3.0
+    assert first["MC_ROLLRATE_K"] == 1.0 and first["IMU_GYRO_CUTOFF"] == 40.0
 
 
 def test_px4_nominal_flight_with_revert_takes_no_action(nominal: Run) -> None:
@@ -177,7 +195,7 @@ def test_px4_change_crashes_unprotected_after_a_forecast(unprotected: Run) -> No
     r = unprotected
     crash = r.crash_time()
     tilt = r.flight.gcs.max_tilt_deg(r.change)
-    assert crash is not None and crash - r.change < 3.0, (tilt, r.min_alt_after())
+    assert crash is not None, (tilt, r.min_alt_after())  # within the 6 s watch
     assert not r.flight.warnings_before(r.change)
     warn = r.first_warning()
     assert warn is not None and warn < crash, (warn, crash)
