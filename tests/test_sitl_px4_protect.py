@@ -6,8 +6,8 @@ PX4's clock (ATTITUDE ``time_boot_ms``, the daemon's event-log ``t``).
 
 The change: ``IMU_GYRO_CUTOFF`` 40 -> 3 Hz with ``MC_ROLLRATE_P``/``MC_PITCHRATE_P`` 0.15 -> 0.8,
 set in a hover. Unprotected it oscillates with growing tilt (40-130 deg) and hits the ground
-1.5-3.2 s after the change (4 of 4 runs while choosing it; once |roll| > 90 deg at 0.96 s),
-the daemon's forecast 0.86-0.95 s after the change. With P 0.6 instead it came down in 4 of 5
+1.5-4.7 s after the change (13 of 13 runs; once |roll| > 90 deg at 0.96 s), the daemon's
+forecast 0.77-0.96 s after the change. With P 0.6 instead it came down in 4 of 5
 runs only. Faster changes get no forecast (``MC_ROLLRATE_P`` -0.3: LOC within 0.5 s;
 -0.03, or every rate P and D 0: LOC after 1.9 / 2.4 s with the daemon nominal throughout) and
 slower ones do not crash (``MC_ROLLRATE_P`` 8, ``MC_ROLLRATE_K`` 6, ``MC_ROLLRATE_D`` 0.03,
@@ -17,7 +17,7 @@ Flights (module fixtures, torn down even when a test fails): that change without
 with ``--protect revert`` (acts on the forecast), with ``--protect revert --protect-early-p 0.8``
 (acts earlier), and a nominal take-off, hover and landing with ``--protect revert``.
 The early revert comes ~0.2 s after the change, while PX4 may still be saving the change to
-``parameters.bson``: in 1 of 7 such flights PX4 logged "verify: 'IMU_GYRO_CUTOFF' invalid BSON
+``parameters.bson``: in 1 of 9 such flights (runs of this test) PX4 logged "verify: 'IMU_GYRO_CUTOFF' invalid BSON
 value 3.000 (expected 40.000)", "parameter export to parameters.bson failed" and then its clock
 stopped (no more ATTITUDE; a PX4 SITL fault, not the daemon's). That flight is an expected
 failure naming it; any other failure of it fails.
