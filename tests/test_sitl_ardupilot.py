@@ -189,7 +189,12 @@ def test_ffhigh_warns_before_loc(ffhigh: sitl.Flight) -> None:
     loc = ffhigh.gcs.loc_time(change)
     assert loc is not None, f"ffhigh did not crash (max tilt {ffhigh.gcs.max_tilt_deg(change)})"
     # nothing before the change (take-off, hover, steps)
-    early = [x for x in ffhigh.daemon_texts(WARNING) if x[0] is not None and x[0] < change]
+    # (a too-slow notice states the rate SITL delivered, see the nominal test; not a false alarm)
+    early = [
+        x
+        for x in ffhigh.daemon_texts(WARNING)
+        if x[0] is not None and x[0] < change and "Hz needed" not in x[2]
+    ]
     assert not early, early
     forecasts = [e for e in ffhigh.states() if e["state"] in ("forecast", "loc")]
     assert forecasts and forecasts[0]["t"] is not None
