@@ -45,6 +45,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from reference_result import run_checked  # benches/: the same runner
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path("/work/shared/data")
 PLATFORMS = ("cinego", "datacan75")
@@ -170,19 +172,11 @@ def sh(args: list[str], *, stdout: Path | None = None) -> str:
         if stdout is not None:
             stdout.write_text(CACHE[key], encoding="utf-8")
         return CACHE[key]
-    print(f"$ {shown}", flush=True)
-    t0 = time.perf_counter()
-    res = subprocess.run(args, capture_output=True, text=True, check=False)
-    if res.returncode != 0:
-        sys.stderr.write(res.stdout + res.stderr)
-        raise SystemExit(f"command failed ({res.returncode}): {shown}")
-    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
-    if stdout is not None:
-        stdout.write_text(res.stdout, encoding="utf-8")
+    out = run_checked(args, shown, stdout)
     if CACHE_FILE is not None:
-        CACHE[key] = res.stdout
+        CACHE[key] = out
         CACHE_FILE.write_text(json.dumps(CACHE), encoding="utf-8")
-    return res.stdout
+    return out
 
 
 def ensure_set(d: Path, plat: str, loc: int, nom: int, fly: int, seed: int, jobs: int) -> None:

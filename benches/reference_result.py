@@ -56,6 +56,11 @@ def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a cbefore command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
     COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    return run_checked(args, shown, stdout)
+
+
+def run_checked(args: list[str], shown: str, stdout: Path | None = None) -> str:
+    """Runs one command with its time printed; exits on failure; returns (and writes) stdout."""
     print(f"$ {shown}", flush=True)
     t0 = time.perf_counter()
     res = subprocess.run(args, capture_output=True, text=True, check=False)
