@@ -61,10 +61,6 @@ _ESC_TYPES = frozenset(
 )
 
 
-#: How long "armed with every rpm 0" outlives its last sample, s (bridges one-sample blips).
-_ZERO_HOLD_S = 0.5
-
-
 class DaemonCore:
     """The daemon's logic: messages and timer calls in, :data:`Action` lists out."""
 
@@ -97,7 +93,6 @@ class DaemonCore:
         self._link_closed = False  # link_lost because the runner saw the connection close
         self.ever_esc = False
         self._rotors_zero = False  # the last rpm vector was all exactly 0
-        self._rotors_zero_at: float | None = None  # last time armed with every rpm 0
         self._last_no_esc_notice = -math.inf
         self._next_hb = now
         self._next_nv = now
@@ -324,14 +319,9 @@ class DaemonCore:
                 return ("degraded", "no_telemetry")
             return ("waiting", None)  # as before the vehicle was heard: no state change
         state, reason = self.stream.status
-        if self.vehicle.armed and self._rotors_zero:
-            self._rotors_zero_at = now
-        held = self._rotors_zero_at is not None and now - self._rotors_zero_at <= _ZERO_HOLD_S
-        if reason == "idle" and held:
+        if reason == "idle" and self.vehicle.armed and self._rotors_zero:
             # the core's rotors_stopped needs the gate open; with an idle-speed gate it says
-            # idle, but armed with every rpm exactly 0 the vehicle is just as unmonitored.
-            # Held over one-sample blips: SITL showed one every ~2 s, each restarting the
-            # notice's delay, so the "NOT monitored" WARNING never went out.
+            # idle, but armed with every rpm exactly 0 the vehicle is just as unmonitored
             reason = "rotors_stopped"
         return (state, reason)
 
