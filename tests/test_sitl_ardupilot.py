@@ -272,12 +272,6 @@ def test_zero_rpm_stream_arrives_while_flying(zero_rpm: sitl.Flight) -> None:
     assert not [e for e in zero_rpm.states() if e["state"] in ("forecast", "loc", "nominal")]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known daemon bug, open: in some runs the shown reason flaps idle <-> rotors_stopped "
-    "every ~2 s of flight time (one-sample idle spells), restarting the notice delay, so the "
-    "'NOT monitored' WARNING is not sent; the 0.5 s hold of 5ca4961 did not cure it in CI",
-)
 def test_zero_rpm_daemon_says_not_monitored(zero_rpm: sitl.Flight) -> None:
     reasons = [e["reason"] for e in zero_rpm.states()]
     assert "rotors_stopped" in reasons, reasons

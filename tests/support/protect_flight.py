@@ -67,6 +67,8 @@ class ProtectRun:
     revert_tb: float | None = None  # the autopilot reported a recipe parameter set back
     #: ESC rows the ground station heard (autopilot clock, rpm): for offline replays
     esc: list[tuple[float | None, tuple[float, ...]]] = field(default_factory=list)
+    #: (autopilot time, max(|roll|, |pitch|) in deg) of every ATTITUDE heard
+    tilt: list[tuple[float, float]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     texts: list[tuple[float | None, int, str]] = field(default_factory=list)
 
@@ -81,6 +83,10 @@ class ProtectRun:
     @property
     def outcomes(self) -> list[dict[str, Any]]:
         return [e for e in self.protect_events if e["what"] == "outcome"]
+
+    def max_tilt_since(self, tb: float) -> float:
+        """Largest tilt (deg) from autopilot time ``tb`` on (0 if nothing was heard then)."""
+        return max((a for t, a in self.tilt if t >= tb), default=0.0)
 
     @property
     def lead_s(self) -> float | None:
@@ -164,6 +170,7 @@ def fly_recipe(
             run.crash = bool(crashed())
             run.max_tilt_after = gcs.max_tilt_deg(run.change_tb)
             run.esc = list(gcs.esc_rpm)
+            run.tilt = [(a.tb, max(abs(a.roll_deg), abs(a.pitch_deg))) for a in gcs.attitude]
         finally:
             d.stop(signal.SIGTERM)
         run.events = read_event_log(d)

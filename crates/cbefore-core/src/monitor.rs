@@ -228,8 +228,13 @@ impl Monitor {
         match self.gate.step(mean_abs, armed) {
             GateEvent::Inactive => {
                 let disarmed = self.config.gate.use_armed_flag && armed == Some(false);
+                // Armed with every speed exactly 0 is not "idle": the vehicle flies (or is about
+                // to) with no rotor-speed telemetry, so it is not monitored (e.g. ArduPilot
+                // SITL with SIM_VIB_MOT_MAX 0 sends a 200 Hz stream of zeros).
                 return Ok(self.inactive(if disarmed {
                     Reason::Disarmed
+                } else if stopped && armed == Some(true) {
+                    Reason::RotorsStopped
                 } else {
                     Reason::Idle
                 }));

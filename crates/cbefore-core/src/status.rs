@@ -93,7 +93,9 @@ pub enum Reason {
     /// `degraded`: a detector window holds too few finite indicator values for an output.
     DetectorLost = 7,
     /// `degraded` / `warming_up`: every rotor speed is exactly 0 while the gate is open
-    /// (armed or armed unknown): the vehicle is not monitored.
+    /// (armed or armed unknown), or `inactive`: the caller's flag says armed and every rotor
+    /// speed is exactly 0 (the idle-speed gate alone would say `idle`). Either way the vehicle
+    /// is not monitored.
     RotorsStopped = 8,
     /// `degraded` (stream): no sample for longer than `max_gap_s`; the windows restart.
     Gap = 9,

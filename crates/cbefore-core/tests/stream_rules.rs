@@ -332,6 +332,29 @@ fn stopped_rotors_while_armed_are_not_monitored() {
 }
 
 #[test]
+fn stopped_rotors_below_an_idle_gate_say_so_only_when_armed() {
+    // With an idle-speed gate the gate stays closed at 0 rpm; armed, that is still "not
+    // monitored" (SITL with SIM_VIB_MOT_MAX 0), not "idle"; unknown or disarmed it is not.
+    let mut c = config(500.0);
+    c.gate.idle_speed = 1000.0;
+    let mut m = monitor_with(c);
+    let zeros = [[0.0; 4]; 3];
+    let inactive = |r| [(MonitorState::Inactive, r); 3];
+    assert_eq!(
+        states(&mut m, &zeros, Some(true)),
+        inactive(Reason::RotorsStopped)
+    );
+    assert_eq!(states(&mut m, &zeros, None), inactive(Reason::Idle));
+    assert_eq!(
+        states(&mut m, &zeros, Some(false)),
+        inactive(Reason::Disarmed)
+    );
+    // one motor above 0 is idle again, armed or not
+    let one = [[0.0, 0.0, 0.0, 18.0]; 3];
+    assert_eq!(states(&mut m, &one, Some(true)), inactive(Reason::Idle));
+}
+
+#[test]
 fn a_flat_difference_signal_is_named_not_taken_for_a_lost_detector() {
     // Identical speeds on all motors (SITL in a still hover): u_p = u_q = u_r = 0 exactly.
     let mut m = monitor_with(config(500.0));

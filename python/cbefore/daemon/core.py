@@ -92,7 +92,6 @@ class DaemonCore:
         self.link_lost = False
         self._link_closed = False  # link_lost because the runner saw the connection close
         self.ever_esc = False
-        self._rotors_zero = False  # the last rpm vector was all exactly 0
         self._last_no_esc_notice = -math.inf
         self._next_hb = now
         self._next_nv = now
@@ -293,7 +292,6 @@ class DaemonCore:
     def _push(self, t: float, rpm: Any, now: float, out: list[Action]) -> None:
         self.counters["vectors"] += 1
         self.ever_esc = True
-        self._rotors_zero = all(float(x) == 0.0 for x in rpm)
         self.timer.sample(t, now)
         armed = self.vehicle.armed if self.vehicle is not None else None
         results, _outcome = self.stream.push(t, rpm, armed)
@@ -318,12 +316,7 @@ class DaemonCore:
             if now - found > self.config.no_esc_warn_s:
                 return ("degraded", "no_telemetry")
             return ("waiting", None)  # as before the vehicle was heard: no state change
-        state, reason = self.stream.status
-        if reason == "idle" and self.vehicle.armed and self._rotors_zero:
-            # the core's rotors_stopped needs the gate open; with an idle-speed gate it says
-            # idle, but armed with every rpm exactly 0 the vehicle is just as unmonitored
-            reason = "rotors_stopped"
-        return (state, reason)
+        return self.stream.status
 
     def _show(self, raw: tuple[str, str | None], now: float, out: list[Action], r: Any) -> None:
         state, reason = self.announcer.flat_hold.filter((self.state, self.reason), raw, now)
