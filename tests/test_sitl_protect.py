@@ -3,7 +3,8 @@
 The feed-forward recipe (ATC_RAT_RLL_FF/PIT_FF 8, ``fly.py``'s reliable crash: > 90 deg about
 1.2 s after the change) with the real daemon protecting: it reverts the two parameters to the
 values it read and saw flown nominally, the autopilot echoes them, and the copter does not lose
-control. A nominal flight with the same protection: no action. Measured over repeated runs by
+control. The same recipe with ``--protect mode:LAND``: the autopilot switches to LAND. A nominal
+flight with revert protection: no action. Measured over repeated runs by
 benches/sitl_protect.py (docs/results/sitl_protect.md); one run each here.
 """
 
@@ -63,3 +64,26 @@ def test_nominal_flight_with_revert_takes_no_action(profile_file: Path, tmp_path
     assert not run.crash and run.loc_tb is None
     assert run.actions == [] and run.outcomes == [], run.protect_events
     assert not [t for _, _, t in run.texts if "PROTECT" in t]
+
+
+def test_ffhigh_with_mode_land_is_switched_by_the_autopilot(
+    profile_file: Path, tmp_path: Path
+) -> None:
+    # mode:NAME acts on the same forecast; the autopilot's own HEARTBEAT must then report the
+    # mode (pymavlink's ArduCopter mode table, not the daemon's, is the reference). LAND does
+    # not undo the feed-forward change, so this checks the action, not a rescue (the rescue
+    # rate of a mode switch is measured in docs/results/sitl_protect.md).
+    from pymavlink import mavutil
+
+    land = mavutil.mode_mapping_acm.get(9)
+    assert land == "LAND"
+    run = fly_recipe("ffhigh", "mode:LAND", profile_file, tmp_path, instance=INSTANCE, watch_s=8.0)
+    assert run.warnings_before_change == 0, run.events
+    (action,) = run.actions
+    assert action["what"] == "set_mode" and action["mode"] == "LAND", action
+    assert [o["ok"] for o in run.outcomes] == [True], run.outcomes
+    assert run.change_tb is not None and run.warning_tb is not None
+    switched = [tb for tb, mode in run.modes if mode == 9 and tb is not None]
+    assert switched and run.change_tb < switched[0] < run.warning_tb + 1.0, run.modes
+    said = [t for _, _, t in run.texts]
+    assert any(t.startswith("cbefore: PROTECT mode LAND") for t in said), said

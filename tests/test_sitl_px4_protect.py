@@ -15,7 +15,7 @@ cutoff 5 Hz with P 0.6 or 1.0: tilt <= 20 deg).
 
 Flights (module fixtures, torn down even when a test fails): that change without protection,
 with ``--protect revert`` (acts on the forecast), with ``--protect revert --protect-early-p 0.8``
-(acts earlier), and a nominal take-off, hover and landing with ``--protect revert``.
+(acts earlier), with ``--protect mode:LAND`` (DO_SET_MODE on the forecast), and a nominal take-off, hover and landing with ``--protect revert``.
 The early revert comes ~0.2 s after the change, while PX4 may still be saving the change to
 ``parameters.bson``: in 1 of 9 such flights (runs of this test) PX4 logged "verify: 'IMU_GYRO_CUTOFF' invalid BSON
 value 3.000 (expected 40.000)", "parameter export to parameters.bson failed" and then its clock
@@ -160,6 +160,11 @@ def reverted_early(run_dir: Path) -> Iterator[Run]:
 
 
 @pytest.fixture(scope="module")
+def mode_land(run_dir: Path) -> Iterator[Run]:
+    yield _fly(run_dir, "mode_land", True, "--protect", "mode:LAND")
+
+
+@pytest.fixture(scope="module")
 def nominal(run_dir: Path) -> Iterator[Run]:
     yield _fly(run_dir, "nominal", False, "--protect", "revert")
 
@@ -239,4 +244,26 @@ def test_px4_early_revert_confirmed_and_no_crash(reverted_early: Run) -> None:
         f"PX4 revert, early 0.8: {action['since_change_s']:.2f} s after the change, max tilt "
         f"{reverted_early.flight.gcs.max_tilt_deg(reverted_early.change):.1f} deg, "
         f"min alt {reverted_early.min_alt_after():.2f} m"
+    )
+
+
+def test_px4_mode_land_is_switched_by_px4(mode_land: Run) -> None:
+    # mode:LAND on the forecast: the daemon's COMMAND_ACK check says accepted, and PX4's own
+    # HEARTBEAT then reports AUTO/LAND (decoded by pymavlink's interpret_px4_mode, not by the
+    # daemon's table). Whether landing rescues the vehicle with these gains is not claimed.
+    from pymavlink import mavutil
+
+    f = mode_land.flight
+    assert not f.warnings_before(mode_land.change), f.warnings_before(mode_land.change)
+    (action,) = mode_land.protect("set_mode")
+    assert action["mode"] == "LAND", action
+    assert [o["ok"] for o in mode_land.protect("outcome")] == [True], mode_land.protect("outcome")
+    warn = mode_land.first_warning()
+    assert warn is not None
+    names = [(tb, mavutil.interpret_px4_mode(0, m)) for tb, m in f.gcs.modes if tb is not None]
+    landing = [tb for tb, name in names if name == "LAND" and tb > mode_land.change]
+    assert landing and landing[0] < warn + 1.0, names
+    print(
+        f"PX4 mode:LAND: {action['since_change_s']:.2f} s after the change, PX4 in LAND "
+        f"{landing[0] - mode_land.change:.2f} s after it"
     )

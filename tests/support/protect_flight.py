@@ -69,6 +69,8 @@ class ProtectRun:
     esc: list[tuple[float | None, tuple[float, ...]]] = field(default_factory=list)
     #: (autopilot time, max(|roll|, |pitch|) in deg) of every ATTITUDE heard
     tilt: list[tuple[float, float]] = field(default_factory=list)
+    #: (autopilot time, custom_mode) at every mode change the autopilot's HEARTBEAT reported
+    modes: list[tuple[float | None, int]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     texts: list[tuple[float | None, int, str]] = field(default_factory=list)
 
@@ -170,6 +172,7 @@ def fly_recipe(
             run.crash = bool(crashed())
             run.max_tilt_after = gcs.max_tilt_deg(run.change_tb)
             run.esc = list(gcs.esc_rpm)
+            run.modes = list(gcs.modes)
             run.tilt = [(a.tb, max(abs(a.roll_deg), abs(a.pitch_deg))) for a in gcs.attitude]
         finally:
             d.stop(signal.SIGTERM)

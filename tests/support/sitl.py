@@ -188,6 +188,8 @@ class Gcs:
     #: STATUSTEXT of other components of the vehicle's system, stamped with the sender clock
     #: of the last ATTITUDE heard before it (a late stamp: lead times from it are lower bounds)
     forwarded_texts: list[tuple[float | None, int, str]] = field(default_factory=list)
+    #: (sender time, custom_mode) at every change of the autopilot's HEARTBEAT mode
+    modes: list[tuple[float | None, int]] = field(default_factory=list)
     on_message: Callable[[Any], None] | None = None
     _hb_sent: float = 0.0
 
@@ -207,6 +209,8 @@ class Gcs:
             self.attitude.append(Attitude(self.tb, math.degrees(msg.roll), math.degrees(msg.pitch)))
         elif t == "HEARTBEAT":
             self.armed = bool(msg.base_mode & 128)  # MAV_MODE_FLAG_SAFETY_ARMED
+            if int(msg.custom_mode) != self.mode:
+                self.modes.append((self.tb, int(msg.custom_mode)))
             self.mode = int(msg.custom_mode)
         elif t == "GLOBAL_POSITION_INT":
             self.alt = msg.relative_alt / 1000.0
