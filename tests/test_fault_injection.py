@@ -63,14 +63,20 @@ from support.fake_autopilot import FakeAutopilot
 from cbefore.sim import simulate
 f = FakeAutopilot([simulate("nominal", "cinego", {seed})] * 4, target=("127.0.0.1", {port}),
                   sysid=7, speed=1.0)
+print("ready", flush=True)
 sys.stdin.readline()  # go
 f.stream_start_mono = time.monotonic()  # streams without being asked
 f.stream_start_boot_s = f.boot_s(f.stream_start_mono)
 f.start()
-time.sleep({dur})
+sys.stdin.readline()  # stop: sent while the daemon still listens (at most {dur} s after go)
 f.stop()
 print(f.esc_sent, len(f.requests))
 """
+
+
+def _loc_heard(fake: FakeAutopilot) -> bool:
+    """The autopilot received a LOC warning STATUSTEXT (severity WARNING or worse)."""
+    return any(sev <= 4 and "LOC" in text for _, sev, text in fake.statustexts())
 
 
 @dataclass
@@ -274,8 +280,7 @@ def _analyse(
     assert sent is not None and true[0]["alert"], true[0]
     st_lead = lead - (sent - true[0]["recv_mono"])
     assert st_lead > 0
-    heard = [text for _, sev, text in fake.statustexts() if sev <= 4 and "LOC" in text]
-    assert heard, fake.statustexts()  # and the autopilot got it
+    assert _loc_heard(fake), fake.statustexts()  # and the autopilot got it
     res: dict[str, Any] = {
         "false_alerts": len(false_nominal) + len(false_loc),
         "lead_s": lead,
@@ -349,6 +354,10 @@ def _stream(
                 text=True,
             )
             extra["intruder"] = intruder
+            # its import and flight simulation take seconds on a loaded machine: the stream
+            # starts only once it is ready to intrude on all of it
+            assert intruder.stdout is not None
+            assert intruder.stdout.readline().strip() == "ready"
         proxy.source = fake
         fake.start()
         if case.mode == "foreign":
@@ -367,6 +376,19 @@ def _stream(
                 d.proc.send_signal(signal.SIGCONT)
                 extra["freezes"].append((dur, time.monotonic()))
         wait_for(fake.finished_stream.is_set, total / case.speed + 60, "the stream to finish")
+        if case.mode == "foreign":
+            # the intruder stops before the daemon, so every message it counts was sent to a
+            # listening daemon (it started only once the real vehicle was found: under load
+            # that is seconds late, and a fixed-length run outlasted the daemon)
+            assert intruder.stdin is not None
+            intruder.stdin.write("stop\n")
+            intruder.stdin.flush()
+        # every case ends in a LOC flight: let a daemon that lags behind a loaded machine
+        # finish its backlog, so that its warning reaches the autopilot before the autopilot
+        # stops listening (the assertions below then judge its timing in sender time)
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and not _loc_heard(fake):
+            time.sleep(0.05)
         time.sleep(0.3)
         assert d.proc.poll() is None, "the daemon died"
     finally:
