@@ -390,8 +390,8 @@ impl Reference {
     fn cdf_and_integral(&self, x: f64) -> (f64, f64) {
         match *self {
             Reference::Empirical(ref e) => e.cdf_and_integral(x),
-            Reference::Uniform { lo, hi } => {
-                let g = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+            Reference::Uniform { .. } => {
+                let g = self.cdf(x);
                 (g, self.integrated_quantile(g))
             }
             Reference::Normal { mu, sigma } => {
@@ -402,14 +402,37 @@ impl Reference {
         }
     }
 
+    /// `F(x)`, the bits of the first element of [`Self::cdf_and_integral`].
+    fn cdf(&self, x: f64) -> f64 {
+        match *self {
+            Reference::Empirical(ref e) => e.cdf_and_integral(x).0,
+            Reference::Uniform { lo, hi } => ((x - lo) / (hi - lo)).clamp(0.0, 1.0),
+            Reference::Normal { mu, sigma } => norm_cdf((x - mu) / sigma),
+        }
+    }
+
     /// Mean of the distribution.
     pub fn mean(&self) -> f64 {
         self.integrated_quantile(1.0)
     }
 
     /// Exact W1 between the empirical distribution of `sorted` (ascending, finite, non-empty)
-    /// and this reference, without a cached table (O(n) quantile evaluations).
+    /// and this reference, without a cached table: the path of a detector window that holds
+    /// non-finite values (fewer than `D` finite ones, for which no table exists). A normal or
+    /// uniform reference takes [`Self::w1_by_cdf`], an empirical one
+    /// [`Self::w1_by_quantiles`].
     pub fn w1_to_sorted(&self, sorted: &[f64]) -> f64 {
+        match self {
+            Reference::Empirical(_) => self.w1_by_quantiles(sorted),
+            _ => self.w1_by_cdf(sorted),
+        }
+    }
+
+    /// The table-free W1 rank by rank: `Q(j/n)` and `I(j/n)` for every rank (for a normal
+    /// reference one inverse CDF each), and the closed-form cost of each rank. The detectors'
+    /// path for empirical references; for the others the independent check of
+    /// [`Self::w1_by_cdf`] in the tests.
+    pub fn w1_by_quantiles(&self, sorted: &[f64]) -> f64 {
         let n = sorted.len();
         if n == 0 {
             return f64::NAN;
@@ -427,6 +450,46 @@ impl Reference {
             i0 = i1;
         }
         acc
+    }
+
+    /// The table-free W1 of a continuous reference (normal, uniform) from its CDF `G = F(x)`
+    /// at the window's values, with the reference's quantile integral `I` only where the
+    /// window crosses the reference's quantiles.
+    ///
+    /// Rank `j` (band `[j/n, (j+1)/n]` in probability) holds `x_(j)` below its band when
+    /// `G_j <= j/n` (cost `I((j+1)/n) - I(j/n) - x_(j)/n`), above it when `G_j >= (j+1)/n`
+    /// (the negative), inside it otherwise (the closed form of [`Self::rank_cost`], with
+    /// `F` and `I(F)` at `x_(j)`). Over a block of ranks all below (or all above) their bands
+    /// the `I` terms telescope to the block's two ends, so `I` (for a normal reference an
+    /// inverse CDF) is evaluated only at a boundary between ranks whose side changes or that
+    /// touches an inside rank. The blocks are found by bisection: as the window and `G` both
+    /// increase, `G` at a block's last value `<= ` its first band's lower end proves every
+    /// rank of the block below (symmetrically above), so `G` is evaluated at block ends only:
+    /// O(1) evaluations for a window far from the reference, O(c log n) with `c` crossings,
+    /// O(n) at worst (every rank inside its band). Each rank's cost is continuous in `x`
+    /// across its band's ends, so which side a rounding puts a value at a band end on changes
+    /// the sum by rounding only. The result depends on the window's values only (step ==
+    /// run). Checked against [`Self::w1_by_quantiles`] (`cdf_form_equals_quantile_form`)
+    /// and against quadrature of `|F_n - F|` (`tests/test_building_blocks.py`).
+    fn w1_by_cdf(&self, sorted: &[f64]) -> f64 {
+        let n = sorted.len();
+        if n == 0 {
+            return f64::NAN;
+        }
+        let mut sum = CdfFormSum {
+            reference: self,
+            sorted,
+            nf: n as f64,
+            signed_values: 0.0,
+            inside: 0.0,
+            integrals: 0.0,
+            boundary: 0,
+            coefficient: 0,
+        };
+        let g_first = self.cdf(sorted[0]);
+        let g_last = self.cdf(sorted[n - 1]);
+        sum.blocks(0, n - 1, g_first, g_last);
+        sum.finish()
     }
 
     #[inline]
@@ -464,6 +527,86 @@ impl Reference {
             self.integrated_quantile(g_c)
         };
         (x * (2.0 * g_c - u0 - u1) + i0 + i1 - 2.0 * ig).max(0.0)
+    }
+}
+
+/// The running sums of [`Reference::w1_by_cdf`]: `W1 = sum_k c_k I(k/n) + sum_j s_j x_(j)/n +
+/// sum_inside (x (2G - u0 - u1) - 2 I(G))`, with `s_j = -1` below, `+1` above, and `c_k` the
+/// coefficient of the boundary `k/n` collected from the ranks on either side of it.
+struct CdfFormSum<'a> {
+    reference: &'a Reference,
+    sorted: &'a [f64],
+    nf: f64,
+    /// `sum s_j x_(j)` over the ranks outside their bands.
+    signed_values: f64,
+    /// `sum (x (2G - u0 - u1) - 2 I(G))` over the ranks inside their bands.
+    inside: f64,
+    /// `sum c_k I(k/n)` over the boundaries already passed.
+    integrals: f64,
+    /// The boundary whose coefficient is still being collected, and that coefficient.
+    boundary: usize,
+    coefficient: i32,
+}
+
+impl CdfFormSum<'_> {
+    /// Adds `c` to the coefficient of boundary `k` (boundaries arrive in ascending order).
+    fn add(&mut self, k: usize, c: i32) {
+        if k != self.boundary {
+            self.flush();
+            self.boundary = k;
+        }
+        self.coefficient += c;
+    }
+
+    fn flush(&mut self) {
+        if self.coefficient != 0 {
+            let u = self.boundary as f64 / self.nf;
+            self.integrals += f64::from(self.coefficient) * self.reference.integrated_quantile(u);
+        }
+        self.coefficient = 0;
+    }
+
+    /// Ranks `a..=c`, with `ga = F(x_(a))`, `gc = F(x_(c))`, in ascending order of rank.
+    fn blocks(&mut self, a: usize, c: usize, ga: f64, gc: f64) {
+        let nf = self.nf;
+        if gc <= a as f64 / nf {
+            let s: f64 = self.sorted[a..=c].iter().sum();
+            self.signed_values -= s;
+            self.add(a, -1);
+            self.add(c + 1, 1);
+        } else if ga >= (c + 1) as f64 / nf {
+            let s: f64 = self.sorted[a..=c].iter().sum();
+            self.signed_values += s;
+            self.add(a, 1);
+            self.add(c + 1, -1);
+        } else if a == c {
+            // u0 < G < u1: the closed form of an inside rank.
+            let x = self.sorted[a];
+            let (g, ig) = self.reference.cdf_and_integral(x);
+            let (u0, u1) = (a as f64 / nf, (a + 1) as f64 / nf);
+            self.inside += x * (2.0 * g - u0 - u1) - 2.0 * ig;
+            self.add(a, 1);
+            self.add(a + 1, 1);
+        } else {
+            let mid = a + (c - a) / 2;
+            let gm = if mid == a {
+                ga
+            } else {
+                self.reference.cdf(self.sorted[mid])
+            };
+            let gm1 = if mid + 1 == c {
+                gc
+            } else {
+                self.reference.cdf(self.sorted[mid + 1])
+            };
+            self.blocks(a, mid, ga, gm);
+            self.blocks(mid + 1, c, gm1, gc);
+        }
+    }
+
+    fn finish(mut self) -> f64 {
+        self.flush();
+        (self.integrals + self.signed_values / self.nf + self.inside).max(0.0)
     }
 }
 
@@ -901,6 +1044,67 @@ mod tests {
                 prop_assert!((fixed - wasserstein_1d(&a, &b)).abs() <= bound + 1e-12 * scale);
             }
         }
+    }
+
+    fn continuous_reference(kind: usize, a: f64, b: f64) -> Reference {
+        if kind == 0 {
+            Reference::normal(a, b).unwrap()
+        } else {
+            Reference::uniform(a, a + b).unwrap()
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+        /// The table-free W1 of normal and uniform references in CDF form (bisected blocks,
+        /// telescoped integrals) against the rank-by-rank quantile form, on windows of every
+        /// length: values near the reference, in its far tails, tied, and equal to the
+        /// reference's own quantiles `Q(k/n)` (values at their bands' ends).
+        #[test]
+        fn cdf_form_equals_quantile_form(
+            a in proptest::collection::vec(prop_oneof![
+                6 => -1.0f64..1.0, 1 => -9.0f64..9.0, 1 => Just(0.3), 1 => Just(0.95)], 1..400),
+            at_quantiles in proptest::collection::vec((0usize..400, 0usize..401), 0..40),
+            kind in 0usize..2,
+            centre in -1.0f64..1.0,
+            spread in 0.01f64..2.0,
+            shift in prop_oneof![3 => Just(0.0), 1 => -50.0f64..50.0],
+        ) {
+            let r = continuous_reference(kind, centre, spread);
+            let n = a.len();
+            let mut w: Vec<f64> = a.iter().map(|x| x + shift).collect();
+            for &(i, k) in &at_quantiles {
+                w[i % n] = r.quantile((k % (n + 1)) as f64 / n as f64);
+            }
+            let w: Vec<f64> = sorted(w.into_iter().filter(|x| x.is_finite()).collect());
+            prop_assume!(!w.is_empty());
+            let by_cdf = r.w1_by_cdf(&w);
+            let by_quantiles = r.w1_by_quantiles(&w);
+            let scale = w.iter().fold(centre.abs() + spread, |m, v| m.max(v.abs()));
+            prop_assert!(
+                (by_cdf - by_quantiles).abs() <= 1e-13 * scale * (w.len() as f64).sqrt().max(4.0),
+                "{} vs {} (n {})", by_cdf, by_quantiles, w.len()
+            );
+            prop_assert_eq!(r.w1_to_sorted(&w).to_bits(), by_cdf.to_bits());
+        }
+    }
+
+    #[test]
+    fn cdf_form_hand_computed() {
+        // Every value far below N(0.4, 0.1): each rank below its band, W1 = mean - mean(x).
+        let r = Reference::normal(0.4, 0.1).unwrap();
+        let w = [-2.0, -1.5, -1.0];
+        assert!((r.w1_by_cdf(&w) - (0.4 + 1.5)).abs() < 1e-15);
+        // and far above
+        assert!((r.w1_by_cdf(&[3.0, 4.0]) - (3.5 - 0.4)).abs() < 1e-15);
+        // A point at the median of a normal: E|X - mu| = sigma sqrt(2/pi).
+        let want = 0.1 * (2.0 / core::f64::consts::PI).sqrt();
+        assert!((r.w1_by_cdf(&[0.4]) - want).abs() < 1e-15);
+        // {0, 1} vs U[0, 1] (hand_computed_w1 above): 0.25; {0.95} vs U[0.9, 1]: 0.025.
+        let u = Reference::uniform(0.0, 1.0).unwrap();
+        assert!((u.w1_by_cdf(&[0.0, 1.0]) - 0.25).abs() < 1e-15);
+        let u = Reference::uniform(0.9, 1.0).unwrap();
+        assert!((u.w1_by_cdf(&[0.95]) - 0.025).abs() < 1e-15);
     }
 
     #[test]
