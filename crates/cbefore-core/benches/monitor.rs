@@ -86,6 +86,74 @@ fn bench_step(c: &mut Criterion) {
     }
 }
 
+/// The CineGo preset with its assumed references (the paper's U[0.9, 1] LOC distribution and
+/// the normal nominal ones of `cbefore.profiles.ASSUMED_NOMINAL`) on rotor speeds with a flat
+/// stretch in every 1200 samples (300 samples at a constant 9000, the ground idle of the SITL
+/// log in docs/performance.md). AC1 of a flat window is NaN, so after each stretch the
+/// detector windows hold fewer than D finite values: the table-free W1 path.
+fn bench_step_nan_runs(c: &mut Criterion) {
+    let mut data = rotor_speeds(24_000, 42);
+    for (i, s) in data.iter_mut().enumerate() {
+        if i % 1200 >= 900 {
+            *s = [9_000.0; 4];
+        }
+    }
+    let assumed = [(0.45, 0.286), (0.42, 0.298), (0.27, 0.359)];
+    let refs = assumed
+        .iter()
+        .map(|&(mu, sigma)| SignalReferences {
+            loc: Reference::uniform(0.9, 1.0).expect("uniform"),
+            nominal: Reference::normal(mu, sigma).expect("normal"),
+        })
+        .collect();
+    let mut config = MonitorConfig::preset("cinego").expect("preset");
+    config.gate.settle_time_s = 0.0;
+    let layout = MotorLayout::builtin("betaflight-quadx").expect("layout");
+    let mut m = Monitor::new(config, layout, refs).expect("monitor");
+    let (mut nan, mut all) = (0usize, 0usize);
+    for s in &data {
+        let out = m.step(s, Some(true)).expect("step");
+        nan += out.ews.iter().filter(|e| e.is_nan()).count();
+        all += out.ews.len();
+    }
+    let fraction = nan as f64 / all as f64;
+    assert!((0.15..0.35).contains(&fraction), "NaN fraction {fraction}");
+    let mut i = 0;
+    c.bench_function("monitor_step_nan_runs/cinego/assumed", |b| {
+        b.iter(|| {
+            let s = &data[i];
+            i = if i + 1 == data.len() { 0 } else { i + 1 };
+            std::hint::black_box(
+                m.step(std::hint::black_box(s), Some(true))
+                    .expect("step")
+                    .dt_loc_s,
+            )
+        })
+    });
+}
+
+fn bench_partial_w1(c: &mut Criterion) {
+    // One table-free W1 of a 750-sample window holding 150 NaN (600 finite values, AC1-like
+    // spread): the CDF form the detectors use (`w1_to_sorted`) against the rank-by-rank
+    // quantile form (the path before), in the same run.
+    let mut rng = Rng(5);
+    let mut window: Vec<f64> = (0..600)
+        .map(|_| (0.4 + 0.3 * rng.normal()).clamp(-1.0, 1.0))
+        .collect();
+    window.sort_by(f64::total_cmp);
+    for (name, r) in [
+        ("normal", Reference::normal(0.45, 0.286).expect("normal")),
+        ("uniform", Reference::uniform(0.9, 1.0).expect("uniform")),
+    ] {
+        c.bench_function(&format!("w1_partial/600/{name}/cdf"), |b| {
+            b.iter(|| std::hint::black_box(r.w1_to_sorted(std::hint::black_box(&window))))
+        });
+        c.bench_function(&format!("w1_partial/600/{name}/quantiles"), |b| {
+            b.iter(|| std::hint::black_box(r.w1_by_quantiles(std::hint::black_box(&window))))
+        });
+    }
+}
+
 fn bench_w1(c: &mut Criterion) {
     // One W1 evaluation against a table, the detector's inner loop, for the largest window.
     let mut rng = Rng(3);
@@ -155,5 +223,13 @@ fn bench_indicators(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_step, bench_w1, bench_setup, bench_indicators);
+criterion_group!(
+    benches,
+    bench_step,
+    bench_step_nan_runs,
+    bench_partial_w1,
+    bench_w1,
+    bench_setup,
+    bench_indicators
+);
 criterion_main!(benches);

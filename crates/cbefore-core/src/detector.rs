@@ -439,6 +439,54 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Windows that hold NaN runs (fewer than `D` finite values: the table-free W1, in CDF
+        /// form for the normal and uniform references) against the rank-by-rank quantile form
+        /// of the same window, and step against a fresh detector fed the same values (run).
+        #[test]
+        fn partial_windows_equal_the_quantile_form(
+            xs in proptest::collection::vec(prop_oneof![
+                8 => -1.0f64..1.0, 1 => 0.9f64..1.0, 1 => Just(0.35)], 50..600),
+            nan_runs in proptest::collection::vec((0usize..600, 1usize..80), 1..6),
+            d in 20usize..200,
+            drift in -0.002f64..0.002,
+        ) {
+            let mut xs: Vec<f64> = xs.iter().enumerate().map(|(i, &x)| 0.5 * x + 0.2 + drift * i as f64).collect();
+            // One run that leaves windows of D/2..D-1 finite values after it (an output with
+            // a partial window for sure), then the random ones.
+            xs.resize(xs.len().max(3 * d), 0.3);
+            let len = xs.len();
+            for x in xs.iter_mut().skip(d).take(1 + d / 3) { *x = f64::NAN; }
+            for &(start, run) in &nan_runs {
+                for x in xs.iter_mut().skip(2 * d + start % len).take(run) { *x = f64::NAN; }
+            }
+            let loc = Reference::uniform(0.9, 1.0).unwrap();
+            let nom = Reference::normal(0.35, 0.25).unwrap();
+            let mut det = BayesianDetector::new(d, d / 2, &loc, &nom);
+            let mut partial = 0;
+            for (i, &x) in xs.iter().enumerate() {
+                let Some(o) = det.step(x, &loc, &nom) else { continue };
+                let w = det.window().sorted().to_vec();
+                if w.len() < d {
+                    partial += 1;
+                    for (got, r) in [(o.w_loc, &loc), (o.w_nominal, &nom)] {
+                        let want = r.w1_by_quantiles(&w);
+                        prop_assert!((got - want).abs() <= 1e-12, "{} vs {} (n {})", got, want, w.len());
+                    }
+                }
+                if i % 37 == 0 {
+                    let mut fresh = BayesianDetector::new(d, d / 2, &loc, &nom);
+                    let mut last = None;
+                    for &y in &xs[(i + 1).saturating_sub(d)..=i] { last = fresh.step(y, &loc, &nom); }
+                    prop_assert_eq!(last.map(|f| (f.w_loc.to_bits(), f.w_nominal.to_bits())),
+                        Some((o.w_loc.to_bits(), o.w_nominal.to_bits())));
+                }
+            }
+            prop_assert!(partial > 0);
+        }
+    }
+
     #[test]
     fn detector_needs_full_window_and_enough_finite_values() {
         let loc = Reference::uniform(0.9, 1.0).unwrap();
