@@ -457,13 +457,13 @@ impl Reference {
     /// window crosses the reference's quantiles.
     ///
     /// Rank `j` (band `[j/n, (j+1)/n]` in probability) holds `x_(j)` below its band when
-    /// `G_j <= j/n` (cost `I((j+1)/n) - I(j/n) - x_(j)/n`), above it when `G_j >= (j+1)/n`
+    /// `n G_j <= j` (cost `I((j+1)/n) - I(j/n) - x_(j)/n`), above it when `n G_j >= j + 1`
     /// (the negative), inside it otherwise (the closed form of [`Self::rank_cost`], with
     /// `F` and `I(F)` at `x_(j)`). Over a block of ranks all below (or all above) their bands
     /// the `I` terms telescope to the block's two ends, so `I` (for a normal reference an
     /// inverse CDF) is evaluated only at a boundary between ranks whose side changes or that
     /// touches an inside rank. The blocks are found by bisection: as the window and `G` both
-    /// increase, `G` at a block's last value `<= ` its first band's lower end proves every
+    /// increase, `G` at a block's last value at most its first band's lower end proves every
     /// rank of the block below (symmetrically above), so `G` is evaluated at block ends only:
     /// O(1) evaluations for a window far from the reference, O(c log n) with `c` crossings,
     /// O(n) at worst (every rank inside its band). Each rank's cost is continuous in `x`
@@ -548,6 +548,22 @@ struct CdfFormSum<'a> {
     coefficient: i32,
 }
 
+/// Sum of `v` in four interleaved partial sums (a fixed order, so deterministic): a plain
+/// left-to-right sum waits on each addition's latency, and these sums cover every rank.
+#[inline]
+fn sum_values(v: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut quads = v.chunks_exact(4);
+    for q in &mut quads {
+        acc[0] += q[0];
+        acc[1] += q[1];
+        acc[2] += q[2];
+        acc[3] += q[3];
+    }
+    let tail: f64 = quads.remainder().iter().sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 impl CdfFormSum<'_> {
     /// Adds `c` to the coefficient of boundary `k` (boundaries arrive in ascending order).
     fn add(&mut self, k: usize, c: i32) {
@@ -569,18 +585,20 @@ impl CdfFormSum<'_> {
     /// Ranks `a..=c`, with `ga = F(x_(a))`, `gc = F(x_(c))`, in ascending order of rank.
     fn blocks(&mut self, a: usize, c: usize, ga: f64, gc: f64) {
         let nf = self.nf;
-        if gc <= a as f64 / nf {
-            let s: f64 = self.sorted[a..=c].iter().sum();
+        // `G n <= a` rather than `G <= a/n`: a multiplication, and monotone, so a block's test
+        // and its single ranks' tests agree.
+        if gc * nf <= a as f64 {
+            let s = sum_values(&self.sorted[a..=c]);
             self.signed_values -= s;
             self.add(a, -1);
             self.add(c + 1, 1);
-        } else if ga >= (c + 1) as f64 / nf {
-            let s: f64 = self.sorted[a..=c].iter().sum();
+        } else if ga * nf >= (c + 1) as f64 {
+            let s = sum_values(&self.sorted[a..=c]);
             self.signed_values += s;
             self.add(a, 1);
             self.add(c + 1, -1);
         } else if a == c {
-            // u0 < G < u1: the closed form of an inside rank.
+            // a < G n < a + 1: the closed form of an inside rank.
             let x = self.sorted[a];
             let (g, ig) = self.reference.cdf_and_integral(x);
             let (u0, u1) = (a as f64 / nf, (a + 1) as f64 / nf);
