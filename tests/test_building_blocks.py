@@ -154,6 +154,36 @@ def test_normal_reference_exact_vs_quad(window, mu, sigma):
     assert Ref.normal(mu, sigma).w1(window) == pytest.approx(want, abs=1e-9)
 
 
+def _with_nan(values: np.ndarray, every: int) -> np.ndarray:
+    out = values.astype(float)
+    out[::every] = np.nan
+    return out
+
+
+@pytest.mark.parametrize(
+    ("window", "mu", "sigma"),
+    [
+        # a detector window holding NaN (fewer finite values than its length: the table-free
+        # W1, in CDF form), near the reference, so it crosses the reference's quantiles often
+        (_with_nan(RNG.normal(0.45, 0.29, 250), 4), 0.45, 0.286),
+        # shifted: long runs of ranks on one side of their bands, few crossings
+        (_with_nan(RNG.normal(0.9, 0.05, 180), 3), 0.27, 0.359),
+        # far tails of the reference on both sides, and ties
+        (np.r_[np.full(9, 0.3), RNG.normal(0.3, 2.0, 40), np.nan, 7.5, -6.0], 0.3, 0.4),
+    ],
+    ids=["near", "shifted", "tails"],
+)
+def test_normal_reference_partial_window_vs_quad(window, mu, sigma):
+    r = cbefore.Reference.normal(mu, sigma)
+    finite = window[np.isfinite(window)]
+    cdf = lambda x: sps.norm.cdf(x, mu, sigma)  # noqa: E731
+    a = min(mu - 12 * sigma, finite.min() - 1)
+    b = max(mu + 12 * sigma, finite.max() + 1)
+    crossings = sps.norm.ppf(np.arange(1, finite.size) / finite.size, mu, sigma)
+    want = _quad_w1(finite, cdf, a, b, kinks=crossings)
+    assert r.distance(window) == pytest.approx(want, abs=1e-10)
+
+
 def test_reference_means_and_quantiles():
     assert cbefore.Reference.uniform(0.9, 1.0).mean == pytest.approx(0.95, abs=1e-15)
     assert cbefore.Reference.normal(0.4, 0.2).mean == pytest.approx(0.4, abs=1e-15)
