@@ -7,7 +7,10 @@
 //! `|x/n - (I(u1) - I(u0))|` when `x` lies outside `[Q(u0), Q(u1)]`, otherwise
 //! `x (2G - u0 - u1) + I(u0) + I(u1) - 2 I(G)` with `G = F(x)`. A [`W1Table`] caches
 //! `Q(j/n)` and `I(j/n)` for one window length so a detector pays O(n) cheap operations per
-//! sample; the rare "inside" ranks need one CDF evaluation each.
+//! sample; the rare "inside" ranks need one CDF evaluation each. A window of another length
+//! (a detector window holding non-finite values) has no table: for normal and uniform
+//! references its W1 is summed in CDF form ([`Reference::w1_to_sorted`]), `F` at the ends of
+//! bisected blocks of ranks and `I` only where the window crosses the reference's quantiles.
 //!
 //! The semantics equal `scipy.stats.wasserstein_distance(window, samples)` for an empirical
 //! reference; uniform and normal references are exact (not sampled).
