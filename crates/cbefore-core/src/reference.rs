@@ -461,7 +461,7 @@ impl Reference {
     ///
     /// Rank `j` (band `[j/n, (j+1)/n]` in probability) holds `x_(j)` below its band when
     /// `n G_j <= j` (cost `I((j+1)/n) - I(j/n) - x_(j)/n`), above it when `n G_j >= j + 1`
-    /// (the negative), inside it otherwise (the closed form of [`Self::rank_cost`], with
+    /// (the negative), inside it otherwise (the closed form of `rank_cost`, with
     /// `F` and `I(F)` at `x_(j)`). Over a block of ranks all below (or all above) their bands
     /// the `I` terms telescope to the block's two ends, so `I` (for a normal reference an
     /// inverse CDF) is evaluated only at a boundary between ranks whose side changes or that
@@ -474,7 +474,11 @@ impl Reference {
     /// the sum by rounding only. The result depends on the window's values only (step ==
     /// run). Checked against [`Self::w1_by_quantiles`] (`cdf_form_equals_quantile_form`)
     /// and against quadrature of `|F_n - F|` (`tests/test_building_blocks.py`).
-    fn w1_by_cdf(&self, sorted: &[f64]) -> f64 {
+    ///
+    /// The classification holds for any reference (`n G_j <= j` means `Q(u) >= x_(j)` for
+    /// every `u` in the band but its lower end, also where `F` jumps); an empirical reference
+    /// still takes the quantile form in [`Self::w1_to_sorted`], which costs no inverse CDF.
+    pub fn w1_by_cdf(&self, sorted: &[f64]) -> f64 {
         let n = sorted.len();
         if n == 0 {
             return f64::NAN;
@@ -1067,31 +1071,39 @@ mod tests {
         }
     }
 
-    fn continuous_reference(kind: usize, a: f64, b: f64) -> Reference {
-        if kind == 0 {
-            Reference::normal(a, b).unwrap()
-        } else {
-            Reference::uniform(a, a + b).unwrap()
+    fn some_reference(kind: usize, a: f64, b: f64) -> Reference {
+        match kind {
+            0 => Reference::normal(a, b).unwrap(),
+            1 => Reference::uniform(a, a + b).unwrap(),
+            // atoms with ties, on a grid the window's values can equal
+            _ => Reference::empirical(
+                &(0..23)
+                    .map(|k| a + b * libm::round(libm::sin(k as f64 * 1.7) * 4.0) / 4.0)
+                    .collect::<Vec<f64>>(),
+                None,
+            )
+            .unwrap(),
         }
     }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(512))]
-        /// The table-free W1 of normal and uniform references in CDF form (bisected blocks,
-        /// telescoped integrals) against the rank-by-rank quantile form, on windows of every
-        /// length: values near the reference, in its far tails, tied, and equal to the
-        /// reference's own quantiles `Q(k/n)` (values at their bands' ends).
+        /// The table-free W1 in CDF form (bisected blocks, telescoped integrals) against the
+        /// rank-by-rank quantile form, on windows of every length: values near the reference,
+        /// in its far tails, tied, and equal to the reference's own quantiles `Q(k/n)` (values
+        /// at their bands' ends); normal and uniform references (the detectors' path) and an
+        /// empirical one with tied atoms (where `F` jumps; the classification still holds).
         #[test]
         fn cdf_form_equals_quantile_form(
             a in proptest::collection::vec(prop_oneof![
                 6 => -1.0f64..1.0, 1 => -9.0f64..9.0, 1 => Just(0.3), 1 => Just(0.95)], 1..400),
             at_quantiles in proptest::collection::vec((0usize..400, 0usize..401), 0..40),
-            kind in 0usize..2,
+            kind in 0usize..3,
             centre in -1.0f64..1.0,
             spread in 0.01f64..2.0,
             shift in prop_oneof![3 => Just(0.0), 1 => -50.0f64..50.0],
         ) {
-            let r = continuous_reference(kind, centre, spread);
+            let r = some_reference(kind, centre, spread);
             let n = a.len();
             let mut w: Vec<f64> = a.iter().map(|x| x + shift).collect();
             for &(i, k) in &at_quantiles {
@@ -1106,7 +1118,9 @@ mod tests {
                 (by_cdf - by_quantiles).abs() <= 1e-13 * scale * (w.len() as f64).sqrt().max(4.0),
                 "{} vs {} (n {})", by_cdf, by_quantiles, w.len()
             );
-            prop_assert_eq!(r.w1_to_sorted(&w).to_bits(), by_cdf.to_bits());
+            if kind < 2 {
+                prop_assert_eq!(r.w1_to_sorted(&w).to_bits(), by_cdf.to_bits());
+            }
         }
     }
 
