@@ -213,6 +213,7 @@ pub fn monitor_from(b: &mut Bytes<'_>) -> Option<(Monitor, ResamplerConfig)> {
             use_armed_flag: b.u8() & 1 == 1,
         },
         forecast_horizons_s,
+        oscillation: cbefore_core::OscillationConfig::default(),
     };
     let layout = MotorLayout::builtin(b.pick(&["betaflight-quadx", "px4-hexax", "px4-quadx"]))
         .expect("builtin layout");
@@ -347,7 +348,10 @@ impl OutputChecker {
             );
         }
         let allowed: &[Reason] = match o.state {
-            MonitorState::Nominal | MonitorState::Forecast | MonitorState::Loc => &[Reason::None],
+            MonitorState::Nominal
+            | MonitorState::Forecast
+            | MonitorState::Loc
+            | MonitorState::Oscillation => &[Reason::None],
             MonitorState::Inactive => &[
                 Reason::Disarmed,
                 Reason::Idle,
@@ -468,6 +472,13 @@ impl OutputChecker {
                     o.dt_loc_s.is_none() && !o.loc_now,
                     "degraded: a warning takes precedence"
                 );
+            }
+            MonitorState::Oscillation => {
+                assert!(
+                    o.dt_loc_s.is_none() && !o.loc_now,
+                    "oscillation: an advisory, no LOC warning"
+                );
+                assert!(all_defined, "oscillation: every posterior defined");
             }
         }
         if o.loc_now {

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{invalid, Error, Result};
 use crate::indicator::Indicator;
 use crate::layout::Axis;
+use crate::oscillation::OscillationConfig;
 
 /// Largest window of any kind, samples (200 s at 500 Hz).
 pub const MAX_WINDOW: usize = 100_000;
@@ -111,6 +112,10 @@ pub struct MonitorConfig {
     /// Absent (the default, and the paper's): `(D_d - D_w) / sample_rate_hz`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub forecast_horizons_s: Option<Vec<f64>>,
+    /// The bounded-oscillation advisory ([`crate::oscillation`]). Absent: the defaults (a
+    /// profile with the defaults leaves it out, so older profiles read and write unchanged).
+    #[serde(default, skip_serializing_if = "OscillationConfig::is_default")]
+    pub oscillation: OscillationConfig,
 }
 
 fn paper_signals(ma: usize, ac: usize) -> Vec<EwsSpec> {
@@ -145,6 +150,7 @@ impl MonitorConfig {
             min_valid_fraction: DEFAULT_MIN_VALID_FRACTION,
             gate: ActivityGateConfig::default(),
             forecast_horizons_s: None,
+            oscillation: OscillationConfig::default(),
         })
     }
 
@@ -234,6 +240,7 @@ impl MonitorConfig {
         if !(g.settle_time_s.is_finite() && (0.0..=60.0).contains(&g.settle_time_s)) {
             return Err(invalid("gate.settle_time_s", g.settle_time_s, "[0, 60] s"));
         }
+        self.oscillation.validate()?;
         if let Some(h) = &self.forecast_horizons_s {
             let ok = h.len() == w.len()
                 && h.iter().all(|&v| {

@@ -7,7 +7,8 @@
 //! modulus of a rolling AR(2) fit's complex roots, [`ar2`]) -> Bayesian LOC detectors comparing windows of AC1
 //! with nominal and LOC references by exact 1-Wasserstein distance ([`reference`], [`detector`])
 //! -> a cascade of window sizes that turns early detections into a time-to-LOC forecast
-//! ([`cascade`]), gated by an activity rule ([`gate`]) and owned by a [`Monitor`].
+//! ([`cascade`]), gated by an activity rule ([`gate`]) and owned by a [`Monitor`], which also
+//! runs the bounded-oscillation advisory ([`oscillation`]).
 //! [`StreamMonitor`] adds the streaming resampler for timestamped telemetry.
 //!
 //! The crate is pure computation: no I/O, no clock (time is passed in), no allocation per
@@ -46,6 +47,7 @@ pub mod gate;
 pub mod indicator;
 pub mod layout;
 pub mod monitor;
+pub mod oscillation;
 pub mod profile;
 pub mod reference;
 pub mod resample;
@@ -74,6 +76,7 @@ pub use indicator::{
 };
 pub use layout::{Axis, AxisSignals, Motor, MotorLayout, Spin, BUILTIN_LAYOUTS};
 pub use monitor::{Monitor, SignalReferences, StepOutput};
+pub use oscillation::{OscillationConfig, OscillationRule};
 pub use profile::{
     Profile, MAX_PROFILE_BYTES, PROFILE_FORMAT, PROFILE_VERSION, PROFILE_VERSION_V1,
 };

@@ -3,7 +3,10 @@
 //! Per sample: layout -> rotor-speed differences -> per signal `E_k` (detrend, then the signal's
 //! indicator: AC1 or the AR(2) root modulus, [`crate::indicator`]) -> per
 //! (signal, window) Bayesian detector -> per window the mean posterior over the K signals
-//! (eq. 7; only when all K have an output) -> cascade -> state. Nothing is allocated per sample:
+//! (eq. 7; only when all K have an output) -> cascade -> state, and beside it the
+//! bounded-oscillation advisory ([`crate::oscillation`]) on the rotor-speed differences and the
+//! caller's tilt ([`Monitor::set_tilt`]), which replaces `nominal`, `forecast` and `loc` by
+//! `oscillation` while it is on. Nothing is allocated per sample:
 //! every buffer, including the returned [`StepOutput`], is sized at construction.
 
 use alloc::vec;
@@ -18,6 +21,7 @@ use crate::error::{Error, Result};
 use crate::gate::{ActivityGate, GateEvent};
 use crate::indicator::IndicatorWindow;
 use crate::layout::MotorLayout;
+use crate::oscillation::OscillationRule;
 use crate::reference::Reference;
 pub use crate::status::{MonitorState, Reason};
 
@@ -56,8 +60,13 @@ pub struct StepOutput {
     pub active: Vec<bool>,
     /// Time to LOC, seconds (`Some(0.0)` when LOC is detected now).
     pub dt_loc_s: Option<f64>,
-    /// The largest window detects LOC at this sample.
+    /// The largest window detects LOC at this sample (false while the `oscillation`
+    /// advisory replaces the state: no LOC warning is issued then; `window_probability` and
+    /// `active` stay the cascade's own).
     pub loc_now: bool,
+    /// The oscillation advisory's amplitude: rotor-speed differences relative to the
+    /// collective over its window ([`crate::oscillation`]); NaN while undefined or inactive.
+    pub oscillation_amplitude: f64,
 }
 
 /// The mutable part of a monitor, for snapshots (pickle, fork-the-stream); everything else is
@@ -74,6 +83,8 @@ struct Snapshot {
     ready: bool,
     last_flat: Vec<Option<u64>>,
     last_non_finite: Option<u64>,
+    oscillation: OscillationRule,
+    tilt_deg: f64,
     out: StepOutput,
 }
 
@@ -95,6 +106,10 @@ pub struct Monitor {
     last_flat: Vec<Option<u64>>,
     /// The last sample with a non-finite rotor speed (since the windows restarted).
     last_non_finite: Option<u64>,
+    /// The bounded-oscillation advisory.
+    oscillation: OscillationRule,
+    /// The caller's latest tilt `max(|roll|, |pitch|)`, deg; NaN unknown.
+    tilt_deg: f64,
     out: StepOutput,
 }
 
@@ -143,6 +158,7 @@ impl Monitor {
             &config.horizon_samples(),
         )?;
         let gate = ActivityGate::new(config.gate, config.sample_rate_hz);
+        let oscillation = OscillationRule::new(config.oscillation, config.sample_rate_hz)?;
         let out = StepOutput {
             sample: 0,
             state: MonitorState::Inactive,
@@ -156,6 +172,7 @@ impl Monitor {
             active: vec![false; d],
             dt_loc_s: None,
             loc_now: false,
+            oscillation_amplitude: f64::NAN,
         };
         Ok(Self {
             config,
@@ -171,6 +188,8 @@ impl Monitor {
             ready: false,
             last_flat: vec![None; k],
             last_non_finite: None,
+            oscillation,
+            tilt_deg: f64::NAN,
             out,
         })
     }
@@ -210,6 +229,18 @@ impl Monitor {
         self.config.detector_windows.len()
     }
 
+    /// Sets the vehicle's tilt `max(|roll|, |pitch|)` in degrees (NaN: unknown, the value at
+    /// construction) for the following samples, until set again. The oscillation advisory
+    /// needs it: without a known, bounded tilt it never replaces a state.
+    pub fn set_tilt(&mut self, tilt_deg: f64) {
+        self.tilt_deg = tilt_deg;
+    }
+
+    /// The tilt last set ([`Monitor::set_tilt`]), deg; NaN unknown.
+    pub fn tilt(&self) -> f64 {
+        self.tilt_deg
+    }
+
     /// Feeds one sample of rotor speeds (ESC order of the layout, any unit) with the caller's
     /// armed flag (`None` = unknown). Errors only on a wrong number of speeds, in which case
     /// the monitor's state is unchanged.
@@ -246,6 +277,8 @@ impl Monitor {
         if !finite {
             self.last_non_finite = Some(i);
         }
+        let oscillating = self.oscillation.step(&signals, self.tilt_deg);
+        self.out.oscillation_amplitude = self.oscillation.amplitude();
         let d = self.config.detector_windows.len();
         for (k, spec) in self.config.signals.iter().enumerate() {
             let x = spec.signal.pick(&signals);
@@ -305,7 +338,15 @@ impl Monitor {
         self.out.active.copy_from_slice(&c.active);
         self.out.loc_now = c.loc_now;
         self.out.dt_loc_s = c.dt_loc_samples.map(|s| s / self.config.sample_rate_hz);
-        // A warning is never masked by a degraded label: LOC and forecast come first.
+        // A warning is never masked by a degraded label: LOC and forecast come first. The
+        // advisory replaces the forecaster's states (only with the attitude known and bounded:
+        // the rule's own condition), never a degraded one.
+        if oscillating && finite && all {
+            self.out.dt_loc_s = None;
+            self.out.loc_now = false;
+            (self.out.state, self.out.reason) = (MonitorState::Oscillation, Reason::None);
+            return Ok(&self.out);
+        }
         (self.out.state, self.out.reason) = if c.loc_now {
             (MonitorState::Loc, Reason::None)
         } else if c.dt_loc_samples.is_some() {
@@ -370,6 +411,7 @@ impl Monitor {
         o.active.iter_mut().for_each(|v| *v = false);
         o.dt_loc_s = None;
         o.loc_now = false;
+        o.oscillation_amplitude = f64::NAN;
     }
 
     fn restart_windows(&mut self) {
@@ -381,6 +423,7 @@ impl Monitor {
         self.ready = false;
         self.last_flat.iter_mut().for_each(|f| *f = None);
         self.last_non_finite = None;
+        self.oscillation.reset();
     }
 
     /// Restarts every window and the activity gate (e.g. after a telemetry gap): the next
@@ -394,6 +437,7 @@ impl Monitor {
     /// Back to the state right after construction.
     pub fn reset(&mut self) {
         self.restart();
+        self.tilt_deg = f64::NAN;
         self.next_sample = 0;
         self.out.sample = 0;
         self.out.reason = Reason::NoData;
@@ -414,6 +458,8 @@ impl Monitor {
             ready: self.ready,
             last_flat: self.last_flat.clone(),
             last_non_finite: self.last_non_finite,
+            oscillation: self.oscillation.clone(),
+            tilt_deg: self.tilt_deg,
             out: self.out.clone(),
         };
         postcard::to_allocvec(&snap).map_err(|e| Error::State(alloc::format!("{e}")))
@@ -469,6 +515,12 @@ impl Monitor {
                 return bad("a detector window");
             }
         }
+        if !snap
+            .oscillation
+            .is_consistent_with(&self.config.oscillation, self.config.sample_rate_hz)
+        {
+            return bad("the oscillation advisory");
+        }
         if !snap.cascade.is_consistent_with(
             &self.config.detector_windows,
             self.config.threshold,
@@ -500,6 +552,8 @@ impl Monitor {
         self.ready = snap.ready;
         self.last_flat = snap.last_flat;
         self.last_non_finite = snap.last_non_finite;
+        self.oscillation = snap.oscillation;
+        self.tilt_deg = snap.tilt_deg;
         self.out = snap.out;
         Ok(())
     }

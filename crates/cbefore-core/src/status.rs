@@ -23,20 +23,26 @@ pub enum MonitorState {
     Loc = 4,
     /// Input unusable at this sample, or a detector lost its output; [`Reason`] says which.
     Degraded = 5,
+    /// Advisory, not a LOC warning: a sustained motor-saturated oscillation with the attitude
+    /// bounded ([`crate::oscillation`]). It replaces `nominal`, `forecast` and `loc` while it
+    /// lasts; no time to LOC is issued.
+    Oscillation = 6,
 }
 
 /// Every state, indexed by its code.
-pub const STATES: [MonitorState; 6] = [
+pub const STATES: [MonitorState; 7] = [
     MonitorState::Inactive,
     MonitorState::WarmingUp,
     MonitorState::Nominal,
     MonitorState::Forecast,
     MonitorState::Loc,
     MonitorState::Degraded,
+    MonitorState::Oscillation,
 ];
 
 impl MonitorState {
-    /// Lower-case name (`inactive`, `warming_up`, `nominal`, `forecast`, `loc`, `degraded`).
+    /// Lower-case name (`inactive`, `warming_up`, `nominal`, `forecast`, `loc`, `degraded`,
+    /// `oscillation`).
     pub fn name(self) -> &'static str {
         match self {
             MonitorState::Inactive => "inactive",
@@ -45,6 +51,7 @@ impl MonitorState {
             MonitorState::Forecast => "forecast",
             MonitorState::Loc => "loc",
             MonitorState::Degraded => "degraded",
+            MonitorState::Oscillation => "oscillation",
         }
     }
 
@@ -58,21 +65,22 @@ impl MonitorState {
         STATES.get(usize::from(c)).copied()
     }
 
-    /// True for the states that carry a warning (`forecast`, `loc`).
+    /// True for the states that carry a LOC warning (`forecast`, `loc`); the `oscillation`
+    /// advisory is not one.
     pub fn is_warning(self) -> bool {
         matches!(self, MonitorState::Forecast | MonitorState::Loc)
     }
 }
 
-/// Why the monitor is in its state. [`Reason::None`] exactly for `nominal`, `forecast` and
-/// `loc`; every other state has one of the others, so a degraded state always says why.
+/// Why the monitor is in its state. [`Reason::None`] exactly for `nominal`, `forecast`, `loc`
+/// and `oscillation`; every other state has one of the others, so a degraded state always says why.
 ///
 /// The first group comes from [`crate::Monitor::step`] (one uniform-rate sample), the second
 /// from the input stream ([`crate::StreamMonitor::status`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Reason {
-    /// The state needs no explanation (`nominal`, `forecast`, `loc`).
+    /// The state needs no explanation (`nominal`, `forecast`, `loc`, `oscillation`).
     None = 0,
     /// `inactive`: the caller's armed flag says disarmed (and the gate honours it).
     Disarmed = 1,
@@ -201,7 +209,7 @@ mod tests {
             assert_eq!(usize::from(r.code()), i);
             assert_eq!(Reason::from_code(r.code()), Some(*r));
         }
-        assert_eq!(MonitorState::from_code(6), None);
+        assert_eq!(MonitorState::from_code(7), None);
         assert_eq!(Reason::from_code(13), None);
     }
 
@@ -217,7 +225,8 @@ mod tests {
                 "nominal",
                 "forecast",
                 "loc",
-                "degraded"
+                "degraded",
+                "oscillation"
             ]
         );
         assert_eq!(Reason::FlatSignal.code(), 6);

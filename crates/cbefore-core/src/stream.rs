@@ -262,6 +262,12 @@ impl StreamMonitor {
         LogVerdict::Usable
     }
 
+    /// Sets the vehicle's tilt `max(|roll|, |pitch|)`, deg (NaN unknown) for the rows pushed
+    /// next ([`Monitor::set_tilt`]: the oscillation advisory needs it).
+    pub fn set_tilt(&mut self, tilt_deg: f64) {
+        self.monitor.set_tilt(tilt_deg);
+    }
+
     /// Feeds one telemetry row at time `t_s`; `on_output(t_grid, output)` is called for every
     /// uniform-rate sample the monitor processes. See the module doc for the steps.
     pub fn push(
