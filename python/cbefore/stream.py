@@ -7,7 +7,10 @@ cleaning (rows with a non-finite or negative rotor speed are dropped and counted
 to the profile's rate, the too-slow rule, gaps, and the monitor. Rows go in chunks of
 :data:`CHUNK_ROWS` (for progress; the result is bit-identical to one call). At the end the
 core's verdict on the whole log decides whether it is refused (:func:`check_verdict`). The
-daemon feeds the same ``StreamMonitor`` live, one row at a time.
+log's attitude, where it has one, goes in as each row's tilt (:func:`row_tilt`: the last
+attitude sample at or before the row, as the daemon has it live), which the core's
+bounded-oscillation advisory needs. The daemon feeds the same ``StreamMonitor`` live, one row
+at a time.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ __all__ = [
     "check_verdict",
     "log_name",
     "onsets",
+    "row_tilt",
     "run_stream",
 ]
 
@@ -40,6 +44,7 @@ FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 _WARNING = (STATE_CODES["forecast"], STATE_CODES["loc"])
+_OSCILLATION = STATE_CODES["oscillation"]
 _INACTIVE = STATE_CODES["inactive"]
 
 
@@ -99,6 +104,8 @@ class StreamResult:
     active: BoolArray
     dt_loc_s: FloatArray
     loc_now: BoolArray
+    #: The oscillation advisory's amplitude (rotor-speed differences relative to the collective).
+    oscillation_amplitude: FloatArray
     #: Input events ``(row time, kind)`` as the core reported them (``INPUT_EVENTS``).
     events: tuple[tuple[float, str], ...]
     #: ``StreamMonitor.stats`` at the end (resampler counters and rows dropped by cleaning).
@@ -115,6 +122,11 @@ class StreamResult:
     def warning(self) -> BoolArray:
         """Rows with a forecast or LOC-now issued."""
         return np.isin(self.state, _WARNING)
+
+    @property
+    def oscillation(self) -> BoolArray:
+        """Rows in the bounded-oscillation advisory (not a LOC warning)."""
+        return np.asarray(self.state == _OSCILLATION)
 
     @property
     def monitored(self) -> BoolArray:
@@ -153,6 +165,20 @@ def check_verdict(verdict: LogVerdict, source: str, stats: Mapping[str, int]) ->
         raise err
 
 
+def row_tilt(log: RotorSpeedLog) -> FloatArray | None:
+    """Each row's tilt ``max(|roll|, |pitch|)``, degrees, from the last attitude sample at or
+    before the row's ``t_s`` (NaN before the first); None when the log has no attitude."""
+    if log.attitude is None:
+        return None
+    at, roll, pitch = log.attitude
+    tilt = np.maximum(np.abs(np.asarray(roll, dtype=np.float64)), np.abs(pitch))
+    i = np.searchsorted(np.asarray(at), log.t_s, side="right") - 1
+    out = np.full(log.t_s.shape, np.nan)
+    ok = i >= 0
+    out[ok] = tilt[i[ok]]
+    return out
+
+
 def _concat(parts: list[dict[str, Any]]) -> dict[str, Any]:
     if len(parts) == 1:
         return parts[0]
@@ -183,6 +209,7 @@ def run_stream(
         raise InputError(f"chunk_rows = {chunk_rows}; allowed: >= 1")
     sm = StreamMonitor(profile, method=method)
     armed = log.armed_at(log.t_s)
+    tilt = row_tilt(log)
     parts: list[dict[str, Any]] = []
     events: list[tuple[float, str]] = []
     n = log.n_samples
@@ -192,6 +219,7 @@ def run_stream(
             np.ascontiguousarray(log.t_s[a:b]),
             np.ascontiguousarray(log.rpm[a:b]),
             None if armed is None else np.ascontiguousarray(armed[a:b]),
+            None if tilt is None else np.ascontiguousarray(tilt[a:b]),
         )
         parts.append(dict(res.to_dict()))
         events.extend(res.events)
@@ -217,6 +245,7 @@ def run_stream(
         active=c["active"],
         dt_loc_s=c["dt_loc_s"],
         loc_now=c["loc_now"],
+        oscillation_amplitude=c["oscillation_amplitude"],
         events=tuple(events),
         stats=stats,
         verdict=verdict,

@@ -36,6 +36,8 @@ pub struct StepResult {
     dt_loc_s: Option<f64>,
     #[pyo3(get)]
     loc_now: bool,
+    #[pyo3(get)]
+    oscillation_amplitude: f64,
 }
 
 impl StepResult {
@@ -55,6 +57,7 @@ impl StepResult {
             active: o.active.clone(),
             dt_loc_s: o.dt_loc_s,
             loc_now: o.loc_now,
+            oscillation_amplitude: o.oscillation_amplitude,
         }
     }
 }
@@ -151,6 +154,9 @@ pub struct RunResult {
     dt_loc_s: Py<PyAny>,
     #[pyo3(get)]
     loc_now: Py<PyAny>,
+    /// The oscillation advisory's amplitude per row (NaN while undefined).
+    #[pyo3(get)]
+    oscillation_amplitude: Py<PyAny>,
     /// Input-level events `(t, kind)` as the core reports them (`INPUT_EVENTS`).
     #[pyo3(get)]
     events: Vec<(f64, String)>,
@@ -180,6 +186,7 @@ impl RunResult {
             ("active", &self.active),
             ("dt_loc_s", &self.dt_loc_s),
             ("loc_now", &self.loc_now),
+            ("oscillation_amplitude", &self.oscillation_amplitude),
         ] {
             d.set_item(k, v.clone_ref(py))?;
         }
@@ -206,6 +213,7 @@ struct Columns {
     active: Vec<bool>,
     dt_loc_s: Vec<f64>,
     loc_now: Vec<bool>,
+    oscillation_amplitude: Vec<f64>,
     events: Vec<(f64, String)>,
 }
 
@@ -228,6 +236,7 @@ impl Columns {
             active: Vec::with_capacity(n * d),
             dt_loc_s: Vec::with_capacity(n),
             loc_now: Vec::with_capacity(n),
+            oscillation_amplitude: Vec::with_capacity(n),
             events: Vec::new(),
         }
     }
@@ -248,6 +257,7 @@ impl Columns {
         self.active.extend_from_slice(&o.active);
         self.dt_loc_s.push(o.dt_loc_s.unwrap_or(f64::NAN));
         self.loc_now.push(o.loc_now);
+        self.oscillation_amplitude.push(o.oscillation_amplitude);
     }
 
     fn into_result(self, py: Python<'_>) -> PyResult<RunResult> {
@@ -288,6 +298,7 @@ impl Columns {
                 .unbind(),
             dt_loc_s: a1(self.dt_loc_s),
             loc_now: PyArray1::from_vec(py, self.loc_now).into_any().unbind(),
+            oscillation_amplitude: a1(self.oscillation_amplitude),
             events: self.events,
         })
     }
@@ -367,6 +378,18 @@ impl Monitor {
     #[getter]
     fn samples_seen(&self) -> u64 {
         self.inner.samples_seen()
+    }
+
+    /// Sets the tilt `max(|roll|, |pitch|)`, deg (NaN: unknown) for the samples that follow;
+    /// the oscillation advisory needs it.
+    fn set_tilt(&mut self, tilt_deg: f64) {
+        self.inner.set_tilt(tilt_deg);
+    }
+
+    /// The tilt last set, deg (NaN: unknown).
+    #[getter]
+    fn tilt(&self) -> f64 {
+        self.inner.tilt()
     }
 
     /// Feeds one sample (ESC order of the layout) with the armed flag if known.
@@ -617,6 +640,18 @@ impl StreamMonitor {
         Ok(d)
     }
 
+    /// Sets the tilt `max(|roll|, |pitch|)`, deg (NaN: unknown) for the rows pushed next; the
+    /// oscillation advisory needs it.
+    fn set_tilt(&mut self, tilt_deg: f64) {
+        self.inner.set_tilt(tilt_deg);
+    }
+
+    /// The tilt last set, deg (NaN: unknown).
+    #[getter]
+    fn tilt(&self) -> f64 {
+        self.inner.monitor().tilt()
+    }
+
     /// Feeds one telemetry sample at `t_s` (seconds, any origin); returns the results of the
     /// uniform-rate samples it completed (often 0 or 1) and the push outcome.
     #[pyo3(signature = (t_s, rpm, armed=None))]
@@ -646,16 +681,22 @@ impl StreamMonitor {
         Ok(self.inner.tick(now_s))
     }
 
-    /// Feeds arrays `t (N,)`, `rpm (N, n_motors)`; returns columns of the processed samples and
-    /// the input events. Releases the GIL.
-    #[pyo3(signature = (t_s, rpm, armed=None))]
+    /// Feeds arrays `t (N,)`, `rpm (N, n_motors)`, optionally `armed (N,)` and `tilt_deg (N,)`
+    /// (each row's tilt, NaN unknown, set before the row as `set_tilt` does); returns columns
+    /// of the processed samples and the input events. Releases the GIL.
+    #[pyo3(signature = (t_s, rpm, armed=None, tilt_deg=None))]
     fn push_many(
         &mut self,
         py: Python<'_>,
         t_s: &Bound<'_, PyAny>,
         rpm: &Bound<'_, PyAny>,
         armed: Option<&Bound<'_, PyAny>>,
+        tilt_deg: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<RunResult> {
+        let tilt = match tilt_deg {
+            Some(o) if !o.is_none() => Some(f64_1d(o, "tilt_deg")?),
+            _ => None,
+        };
         let t_s = f64_1d(t_s, "t_s")?;
         let rpm = f64_2d(rpm, "rpm")?;
         let armed = bool_1d(armed, "armed")?;
@@ -669,6 +710,15 @@ impl StreamMonitor {
             )));
         }
         check_armed(&armed, n)?;
+        if let Some(a) = &tilt {
+            if a.len() != n {
+                return Err(input_error(format!(
+                    "tilt_deg has {} values for {n} rows",
+                    a.len()
+                )));
+            }
+        }
+        let tilt_view = tilt.as_ref().map(|a| a.as_array());
         let tv = t_s.as_array();
         let view = rpm.as_array();
         let armed_view = armed.as_ref().map(|a| a.as_array());
@@ -693,6 +743,9 @@ impl StreamMonitor {
                     }
                 };
                 let t = tv[i];
+                if let Some(tilt) = &tilt_view {
+                    inner.set_tilt(tilt[i]);
+                }
                 inner.push(t, speeds, a, |tg, s| cols.push(tg, s))?;
                 for e in inner.events() {
                     cols.events.push((t, e.name().to_string()));
