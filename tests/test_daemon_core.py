@@ -137,6 +137,7 @@ def test_wire_codes_are_a_fixed_table() -> None:
         "loc": 4,
         "degraded": 5,
         "waiting": 6,
+        "oscillation": 7,
     }
     assert set(WIRE_CODES) == {*cbefore.STATE_NAMES, "waiting"}
     assert {state: heartbeat_status(state) for state in WIRE_CODES} == {
@@ -145,6 +146,7 @@ def test_wire_codes_are_a_fixed_table() -> None:
         "nominal": 4,  # MAV_STATE_ACTIVE
         "forecast": 4,
         "loc": 4,
+        "oscillation": 4,
         "degraded": 5,  # MAV_STATE_CRITICAL
         "waiting": 1,  # MAV_STATE_BOOT
     }
@@ -159,9 +161,9 @@ def test_core_refuses_a_state_without_wire_code(
 ) -> None:
     import cbefore.daemon.states as states_module
 
-    states = (*states_module.DAEMON_STATES, "oscillating")  # a state the core might gain
+    states = (*states_module.DAEMON_STATES, "spinning")  # a state the core might gain
     monkeypatch.setattr(states_module, "DAEMON_STATES", states)
-    with pytest.raises(cbefore.CbeforeError, match="oscillating"):
+    with pytest.raises(cbefore.CbeforeError, match="spinning"):
         DaemonCore(profile, DaemonConfig(), now=0.0)
 
 

@@ -556,7 +556,7 @@ def test_samples_seen_counts_every_step():
 def test_state_and_reason_codes_come_from_the_core():
     # pinned: the daemon sends the state code as HEARTBEAT custom_mode
     assert cbefore.STATE_NAMES == ("inactive", "warming_up", "nominal", "forecast", "loc",
-                                   "degraded")  # fmt: skip
+                                   "degraded", "oscillation")  # fmt: skip
     assert all(cbefore.STATE_CODES[n] == i for i, n in enumerate(cbefore.STATE_NAMES))
     assert all(cbefore.REASON_CODES[n] == i for i, n in enumerate(cbefore.REASON_NAMES))
     assert set(cbefore._core.REASON_DESCRIPTIONS) == set(cbefore.REASON_NAMES)

@@ -36,6 +36,7 @@ _RANGES: dict[str, tuple[float, float, str, str]] = {
     "named_value_s": (0.0, 60.0, "s", ""),
     "link_timeout_s": (0.0, 3600.0, "s", ""),
     "esc_fresh_s": (0.0, 60.0, "s", ""),
+    "attitude_fresh_s": (0.0, 60.0, "s", ""),
     "no_esc_warn_s": (0.0, 3600.0, "s", ""),
     "no_esc_repeat_s": (0.0, 3600.0, "s", ""),
     "rerequest_s": (0.0, 600.0, "s", ""),
@@ -82,6 +83,9 @@ class DaemonConfig:
     link_timeout_s: float = 3.0
     #: The ESC stream counts as flowing while its last message is younger, (0, 60] s.
     esc_fresh_s: float = 0.5
+    #: The last ATTITUDE's tilt feeds the oscillation advisory while younger than this,
+    #: (0, 60] s; older, the tilt is unknown and the advisory cannot come on.
+    attitude_fresh_s: float = 0.5
     #: No ESC telemetry this long after the autopilot was found = degraded/no_telemetry,
     #: (0, 3600] s.
     no_esc_warn_s: float = 5.0
@@ -111,7 +115,7 @@ class DaemonConfig:
     stopped_notice_s: float = 3.0
     #: A flat-signal spell ends only after this long without a flat sample, (0, 60] s.
     flat_exit_s: float = 1.0
-    #: A lasting LOC, forecast or rotors-stopped state is announced again this often,
+    #: A lasting LOC, forecast, oscillation or rotors-stopped state is announced again this often,
     #: [1, 3600] s.
     warning_repeat_s: float = 5.0
     #: Send HEARTBEAT before any vehicle is found. Needed on links where the other end learns

@@ -22,6 +22,7 @@ from typing import Any
 import cbefore
 from cbefore import mavlink_ids as mav
 from cbefore.daemon.actions import Action, Event, Heartbeat, NamedValue, Notice, StatusText
+from cbefore.daemon.attitude import TiltFeed
 from cbefore.daemon.clock import AutopilotClock, SenderTimer
 from cbefore.daemon.config import DaemonConfig
 from cbefore.daemon.events import state_record
@@ -76,6 +77,7 @@ class DaemonCore:
         self.assembler = EscAssembler(self.n_motors)
         self.timer = SenderTimer()
         self.autopilot_clock = AutopilotClock()
+        self.tilt = TiltFeed(config.attitude_fresh_s)  # for the oscillation advisory
         self.finder = VehicleFinder(self.n_motors, profile.layout.name)
         self.vehicle: Vehicle | None = None
         self.requester: StreamRequester | None = None
@@ -148,6 +150,7 @@ class DaemonCore:
             self.last_esc_stamp_us = int(msg.time_usec)
         elif mtype == "ATTITUDE":
             self._att_stamp_us = int(msg.time_boot_ms) * 1000
+            self.tilt.on_attitude(msg, now)
         else:
             self.last_esc_stamp_us = self._att_stamp_us
         if mtype != "ATTITUDE":
@@ -294,6 +297,7 @@ class DaemonCore:
         self.ever_esc = True
         self.timer.sample(t, now)
         armed = self.vehicle.armed if self.vehicle is not None else None
+        self.stream.set_tilt(self.tilt.tilt_deg(now))
         results, _outcome = self.stream.push(t, rpm, armed)
         if results:
             self.last_result = results[-1]

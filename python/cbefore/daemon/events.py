@@ -78,6 +78,8 @@ def state_record(
         "recent_rate_hz": finite(stream.recent_rate_hz),
         "alert": alert.text if alert is not None else None,
         "severity": severity,
+        "oscillation_amplitude": None if result is None else finite(result.oscillation_amplitude),
+        "tilt_deg": finite(stream.tilt),
     }
     n_sig, n_win = len(builder.signals), len(builder.windows)
     r = result

@@ -16,9 +16,10 @@ detection:
   reports rpm 0 for about a second after arming): a short spell is in the event log and on the
   wire (``cbf_state``, HEARTBEAT), not on the GCS screen. If it ends unsaid, the return to the
   state last said is not said either.
-* :class:`Repeater`. A state that lasts and matters (``loc``, ``forecast``, rotors stopped
-  while armed) is announced again every ``repeat_s``: a bounded limit cycle can stay in
-  ``loc`` for 50 s, and one STATUSTEXT at its start is easy to miss.
+* :class:`Repeater`. A state that lasts and matters (``loc``, ``forecast``, the
+  ``oscillation`` advisory, rotors stopped while armed) is announced again every
+  ``repeat_s``: a bounded limit cycle can last 50 s, and one STATUSTEXT at its start is easy
+  to miss.
 
 :class:`Announcer` puts them together with the STATUSTEXT limiter for the core. Times are
 local seconds, passed in.
@@ -43,7 +44,7 @@ _HOLD_OVER = frozenset(
 )
 
 #: States whose announcement is repeated while they last.
-REPEATED = frozenset({"loc", "forecast"})
+REPEATED = frozenset({"loc", "forecast", "oscillation"})
 
 Shown = tuple[str, str | None]
 

@@ -46,6 +46,7 @@ WIRE_CODES: Mapping[str, int] = MappingProxyType(
         "loc": 4,
         "degraded": 5,
         "waiting": 6,
+        "oscillation": 7,
     }
 )
 
@@ -68,8 +69,9 @@ def state_code(state: str) -> int:
 
 def heartbeat_status(state: str) -> int:
     """HEARTBEAT ``system_status`` (MAV_STATE) of daemon ``state``: BOOT while waiting, STANDBY
-    while inactive or warming up, ACTIVE while monitoring (forecast and LOC are the monitor
-    working; the warning itself is the STATUSTEXT), CRITICAL while degraded."""
+    while inactive or warming up, ACTIVE while monitoring (forecast, LOC and the oscillation
+    advisory are the monitor working; the warning itself is the STATUSTEXT), CRITICAL while
+    degraded."""
     return {
         "waiting": mav.MAV_STATE_BOOT,
         "inactive": mav.MAV_STATE_STANDBY,
@@ -77,6 +79,7 @@ def heartbeat_status(state: str) -> int:
         "nominal": mav.MAV_STATE_ACTIVE,
         "forecast": mav.MAV_STATE_ACTIVE,
         "loc": mav.MAV_STATE_ACTIVE,
+        "oscillation": mav.MAV_STATE_ACTIVE,
         "degraded": mav.MAV_STATE_CRITICAL,
     }[state]
 
@@ -95,7 +98,7 @@ def named_values(state: str, result: cbefore.StepResult | None) -> list[NamedVal
     unless monitoring), ``cbf_state`` (:data:`WIRE_CODES`)."""
     dt = -1.0
     p = 0.0
-    if result is not None and state in ("forecast", "loc", "nominal"):
+    if result is not None and state in ("forecast", "loc", "nominal", "oscillation"):
         d = result.dt_loc_s
         dt = float(d) if d is not None and math.isfinite(d) else -1.0
         p = largest_probability(result) or 0.0

@@ -12,6 +12,7 @@ import math
 from cbefore import mavlink_ids as mav
 
 __all__ = [
+    "OSCILLATION_TEXT",
     "no_esc_notice",
     "rate_notice",
     "refused_notice",
@@ -53,6 +54,11 @@ _INACTIVE_TEXTS = {
 }
 
 
+#: The STATUSTEXT of the bounded-oscillation advisory: motors saturated in a sustained limit
+#: cycle, attitude bounded; most often a rate gain set too high.
+OSCILLATION_TEXT = "cbefore: bounded oscillation: check rate gains"
+
+
 def _severity(name: str) -> int:
     return int(getattr(mav, f"MAV_SEVERITY_{name}"))
 
@@ -71,6 +77,8 @@ def state_message(
     if state == "forecast":
         dt = f"{dt_loc_s:.2f}s" if dt_loc_s is not None and math.isfinite(dt_loc_s) else "?"
         return mav.MAV_SEVERITY_WARNING, f"cbefore: LOC in {dt}", "forecast"
+    if state == "oscillation":  # an advisory, not a LOC warning (docs/algorithm.md section 9)
+        return mav.MAV_SEVERITY_WARNING, OSCILLATION_TEXT, "oscillation"
     if reason == "rotors_stopped":  # warming_up or degraded: either way not monitored
         sev, text = _REASON_TEXTS[reason]
         return _severity(sev), text, "rotors_stopped"
@@ -95,11 +103,15 @@ def state_message(
 
 def repeat_message(state: str, since_s: float, dt_loc_s: float | None) -> tuple[int, str, str]:
     """The STATUSTEXT repeating a warning that lasts (:class:`cbefore.daemon.shown.Repeater`):
-    a LOC or a rotors-stopped spell says for how long, a forecast its current time to LOC."""
+    a LOC, oscillation or rotors-stopped spell says for how long, a forecast its current time
+    to LOC."""
     if state == "forecast":
         return state_message(state, None, dt_loc_s)
     if state == "loc":
         return mav.MAV_SEVERITY_CRITICAL, f"cbefore: LOC for {since_s:.0f}s", "loc"
+    if state == "oscillation":
+        text = f"cbefore: oscillating {since_s:.0f}s, bounded: check gains"
+        return mav.MAV_SEVERITY_WARNING, text, "oscillation"
     return (
         mav.MAV_SEVERITY_WARNING,
         f"cbefore: rotors 0 armed {since_s:.0f}s: NOT monitored",

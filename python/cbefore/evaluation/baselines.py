@@ -45,8 +45,9 @@ BoolArray = npt.NDArray[np.bool_]
 ATTITUDE_LIMIT_DEG = 60.0
 ATTITUDE_TRIGGER_S = 0.1
 
-#: States whose windows are filled and gate open (no degraded sample).
-_READY = (STATE_CODES["nominal"], STATE_CODES["forecast"], STATE_CODES["loc"])
+#: States whose windows are filled and gate open (no degraded sample; the oscillation
+#: advisory runs over a working cascade).
+_READY = tuple(STATE_CODES[s] for s in ("nominal", "forecast", "loc", "oscillation"))
 
 
 def persistent_onsets(t: FloatArray, cond: BoolArray, hold_s: float) -> FloatArray:
