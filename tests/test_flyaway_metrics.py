@@ -52,7 +52,7 @@ def test_summary_leads_and_table_column() -> None:
     assert s.lead_median_s is None and s.n_loc == 0
     assert "flyaway lead median / min, s" in table_text([s])
     md = table_markdown([s]).splitlines()
-    assert md[2].endswith("| 3/6 (1) | 3.00 / 0.50 |")
+    assert md[2].endswith("| 3/6 (1) | 3.00 / 0.50 | – | 0 |")  # then the advisory columns
 
 
 def test_no_detection_gives_no_lead() -> None:
@@ -60,7 +60,7 @@ def test_no_detection_gives_no_lead() -> None:
     assert flyaway_outcome(None, 5.0, 9.0) == ("flyaway_missed", None)
     s = summarise([_fly("E", [])], "m")
     assert s.flyaway_lead_median_s is None
-    assert table_markdown([s]).splitlines()[2].endswith("| 0/1 (0) | – |")
+    assert table_markdown([s]).splitlines()[2].endswith("| 0/1 (0) | – | – | 0 |")
 
 
 @pytest.mark.parametrize(

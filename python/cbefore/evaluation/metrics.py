@@ -17,6 +17,11 @@ LOC-now detection and for detectors that do not forecast).
 * Forecast error (TP): ``t_detect + dt_LOC - t_LOC``; lead time (TP): ``t_LOC - t_detect``;
   attitude at the first warning (TP): ``max(|roll|, |pitch|)`` at the last attitude sample at
   or before ``t_detect``.
+* Oscillation advisory (the monitor's ``oscillation`` state, :mod:`cbefore.evaluation.oscillation`):
+  not a warning in any of the above. Counted per flight (``n_oscillation``,
+  ``first_oscillation_s``) with the LOC warnings that turned directly into it
+  (``reclassified_warnings``); a nominal flight whose every LOC warning was re-classified is a
+  SysID FP in ``sysid_fp`` and not in ``sysid_fp_excl_reclassified``.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cbefore.evaluation.flyaway import flyaway_leads, flyaway_outcome
+from cbefore.evaluation.oscillation import Advisories
 
 __all__ = [
     "OUTCOMES",
@@ -101,6 +107,11 @@ class FlightOutcome:
     lead_time_s: float | None = None
     forecast_error_s: float | None = None
     attitude_at_warning_deg: float | None = None
+    #: The method has the oscillation advisory (the monitor itself; not the baselines).
+    has_advisory: bool = False
+    n_oscillation: int = 0
+    first_oscillation_s: float | None = None
+    reclassified_warnings: int = 0
     label_source: str = ""
     note: str = ""
 
@@ -135,8 +146,10 @@ def classify(
     scenario: str | None = None,
     seed: int | None = None,
     label_source: str = "",
+    oscillation: Advisories | None = None,
 ) -> FlightOutcome:
-    """The outcome of one detector on one flight (definitions in the module doc)."""
+    """The outcome of one detector on one flight (definitions in the module doc);
+    ``oscillation``: the monitor's advisories (None for detectors without one)."""
     if category not in ("loc", "nominal", "flyaway"):
         raise ValueError(f"unknown category {category!r}")
     if category == "loc" and loc_time_s is None:
@@ -163,6 +176,11 @@ def classify(
         n_warnings=warnings.count,
         label_source=label_source,
     )
+    out.has_advisory = oscillation is not None
+    if oscillation is not None and oscillation.count:
+        out.n_oscillation = oscillation.count
+        out.first_oscillation_s = float(np.min(oscillation.t_onset))
+        out.reclassified_warnings = oscillation.reclassified
     order = np.argsort(warnings.t_onset, kind="stable")
     t_on = warnings.t_onset[order]
     dt_on = warnings.dt_onset[order]
@@ -209,6 +227,13 @@ class MethodSummary:
     n_nominal: int = 0
     tn: int = 0
     sysid_fp: int = 0
+    #: SysID FP not counting nominal flights whose every LOC warning was re-classified as an
+    #: oscillation advisory (module doc).
+    sysid_fp_excl_reclassified: int = 0
+    #: The method has the oscillation advisory; flights with one, nominal and LOC (any time).
+    has_advisory: bool = False
+    oscillation_nominal: int = 0
+    oscillation_loc: int = 0
     instant: int = 0
     error_mean_s: float | None = None
     error_std_s: float | None = None
@@ -243,6 +268,10 @@ def summarise(outcomes: Iterable[FlightOutcome], method: str) -> MethodSummary:
         if o.outcome == "skipped":
             s.skipped += 1
             continue
+        s.has_advisory |= o.has_advisory
+        if o.n_oscillation:
+            s.oscillation_nominal += int(o.category == "nominal")
+            s.oscillation_loc += int(o.category == "loc")
         if o.category == "loc":
             s.n_loc += 1
             if o.outcome == "TP":
@@ -263,6 +292,7 @@ def summarise(outcomes: Iterable[FlightOutcome], method: str) -> MethodSummary:
                 s.tn += 1
             else:
                 s.sysid_fp += 1
+                s.sysid_fp_excl_reclassified += int(o.reclassified_warnings < o.n_warnings)
         else:
             s.n_flyaway += 1
             s.flyaway_detected += int(o.outcome == "flyaway_detected")

@@ -37,6 +37,8 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "attitude at 1st warning median / p75, deg",
     "flyaway detected (early)",
     "flyaway lead median / min, s",
+    "oscillation advisory, flights nominal / LOC",
+    "SysID FP excl. re-classified",
 )
 
 
@@ -79,6 +81,8 @@ def table_rows(summaries: Sequence[MethodSummary]) -> list[list[str]]:
                 att,
                 fly,
                 fly_lead,
+                f"{s.oscillation_nominal} / {s.oscillation_loc}" if s.has_advisory else "–",
+                str(s.sysid_fp_excl_reclassified),
             ]
         )
     return rows

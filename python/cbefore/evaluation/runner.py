@@ -4,7 +4,8 @@ the same ``StreamMonitor`` live), then :func:`~cbefore.evaluation.metrics.classi
 
 Methods (rows of the table), per profile ``P`` given:
 
-* ``C-BeFore [P]``: the full cascade forecaster;
+* ``C-BeFore [P]``: the full cascade forecaster, with its oscillation advisory counted apart
+  (:mod:`cbefore.evaluation.oscillation`);
 * with baselines: ``single window D=<D_d> [P]``, ``AC1 prior D=<D_d> [P]`` (see
   :mod:`cbefore.evaluation.baselines`), and once ``attitude > 60 deg for 0.1 s``.
 
@@ -36,6 +37,7 @@ from cbefore.evaluation.metrics import (
     classify,
     summarise,
 )
+from cbefore.evaluation.oscillation import Advisories, advisories
 from cbefore.evaluation.scheduler import map_tasks
 from cbefore.labels import EQ1, LabelRule
 from cbefore.stream import run_stream
@@ -122,7 +124,12 @@ def _skip(fl: LoadedFlight, method: str, why: str) -> FlightOutcome:
 
 
 def _outcome(
-    fl: LoadedFlight, method: str, w: Warnings, cfg: EvalConfig, seed: int | None
+    fl: LoadedFlight,
+    method: str,
+    w: Warnings,
+    cfg: EvalConfig,
+    seed: int | None,
+    oscillation: Advisories | None = None,
 ) -> FlightOutcome:
     lab = fl.labels
     return classify(
@@ -138,6 +145,7 @@ def _outcome(
         scenario=lab.scenario,
         seed=seed,
         label_source=lab.source,
+        oscillation=oscillation,
     )
 
 
@@ -181,7 +189,9 @@ def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
                 out.notes.append(f"skipped {fl.name} for [{label}]: {e}")
                 out.outcomes.extend(_skip(fl, r, str(e)) for r in rows)
                 continue
-            out.outcomes.append(_outcome(fl, rows[0], cascade_warnings(res), cfg, seed))
+            out.outcomes.append(
+                _outcome(fl, rows[0], cascade_warnings(res), cfg, seed, advisories(res))
+            )
             if cfg.baselines:
                 out.outcomes.append(
                     _outcome(fl, rows[1], single_window_warnings(res, prof), cfg, seed)
