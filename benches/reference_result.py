@@ -240,6 +240,12 @@ OTHER_PAGES: tuple[tuple[str, str, str], ...] = (
         "--protect on ArduCopter SITL: crash yes/no per recipe without and with protection",
         "python benches/sitl_protect.py",
     ),
+    (
+        "oscillation_advisory.md",
+        "the bounded-oscillation advisory on the SITL set: the times that decide it, and the "
+        "evaluation per trigger time (chosen on these flights: not held out)",
+        "python benches/oscillation_advisory.py",
+    ),
 )
 
 
