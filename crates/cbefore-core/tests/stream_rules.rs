@@ -453,3 +453,71 @@ fn prior_is_the_median_of_the_windows_non_negative_indicator_values() {
     }
     assert!(checked > 1000, "{checked}");
 }
+
+/// A 5 Hz limit cycle at 200 Hz: motor pairs in antiphase between ~1000 and ~13000.
+fn limit_cycle(i: usize, u: &mut impl FnMut() -> f64) -> [f64; 4] {
+    let s = (2.0 * core::f64::consts::PI * 5.0 * i as f64 / 200.0).sin();
+    let mut n = || 50.0 * (u() - 0.5); // each motor its own noise: no flat difference
+    [
+        7000.0 + 6000.0 * s + n(),
+        7000.0 - 6000.0 * s + n(),
+        7000.0 + 6000.0 * s + n(),
+        7000.0 - 6000.0 * s + n(),
+    ]
+}
+
+#[test]
+fn a_bounded_limit_cycle_is_the_oscillation_advisory_and_a_large_tilt_ends_it_at_once() {
+    let mut m = monitor_with(config(200.0));
+    let mut u = rng(7);
+    let rows: Vec<[f64; 4]> = (0..1400).map(|i| limit_cycle(i, &mut u)).collect();
+    m.set_tilt(20.0);
+    let mut got = Vec::new();
+    for r in &rows[..1000] {
+        let o = m.step(r, Some(true)).unwrap();
+        got.push((o.state, o.dt_loc_s, o.loc_now, o.oscillation_amplitude));
+    }
+    // the amplitude window is full after 200 samples; then 300 samples (1.5 s) of A >= 0.5
+    let first = got
+        .iter()
+        .position(|g| g.0 == MonitorState::Oscillation)
+        .unwrap();
+    assert_eq!(first, 199 + 300 - 1);
+    let odd: Vec<_> = got[first..]
+        .iter()
+        .filter(|g| !(g.0 == MonitorState::Oscillation && g.1.is_none() && !g.2 && g.3 > 1.0))
+        .collect();
+    assert!(odd.is_empty(), "{:?}", &odd[..odd.len().min(3)]);
+    // step == restore-and-continue, bit for bit (the advisory's state is in the snapshot)
+    let bytes = m.to_state_bytes().unwrap();
+    let mut twin = monitor_with(config(200.0));
+    twin.restore_state(&bytes).unwrap();
+    assert_eq!(twin.tilt(), 20.0);
+    // beyond 60 deg: at once back to the forecaster's own state, a new trigger time needed
+    m.set_tilt(75.0);
+    twin.set_tilt(75.0);
+    for r in &rows[1000..1010] {
+        let a = m.step(r, Some(true)).unwrap().clone();
+        let b = twin.step(r, Some(true)).unwrap().clone();
+        assert_eq!(alloc_bits(&a), alloc_bits(&b));
+        assert_ne!(a.state, MonitorState::Oscillation);
+    }
+    m.set_tilt(20.0);
+    let back: Vec<MonitorState> = rows[1010..1400]
+        .iter()
+        .map(|r| m.step(r, Some(true)).unwrap().state)
+        .collect();
+    assert_eq!(
+        back.iter().position(|&s| s == MonitorState::Oscillation),
+        Some(299)
+    );
+    // no tilt known: never
+    let mut blind = monitor_with(config(200.0));
+    assert!(rows
+        .iter()
+        .all(|r| blind.step(r, Some(true)).unwrap().state != MonitorState::Oscillation));
+}
+
+fn alloc_bits(o: &StepOutput) -> String {
+    format!("{o:?}")
+}
