@@ -285,7 +285,7 @@ impl OscillationRule {
         }
         let n = self.p.len() as f64;
         let mean_t = self.sums.t / n;
-        if !(mean_t > 0.0) {
+        if mean_t.is_nan() || mean_t <= 0.0 {
             return f64::NAN;
         }
         let var = |s: f64, ss: f64| (ss / n - (s / n) * (s / n)).max(0.0);
