@@ -21,6 +21,7 @@ import pytest
 
 import cbefore
 from cbefore.calibration import calibrate
+from cbefore.commands.replay import format_summary, replay_log
 from cbefore.daemon import DaemonConfig, Event, Heartbeat
 from cbefore.daemon.attitude import TiltFeed
 from cbefore.daemon.texts import OSCILLATION_TEXT
@@ -126,6 +127,14 @@ def test_crashes_keep_their_loc_warning_and_lead(profile, path) -> None:
 def test_nominal_flight_gets_neither(profile) -> None:
     _, res = _run(profile, NOMINAL_2)
     assert not res.oscillation.any() and not np.isfinite(res.dt_loc_s).any()
+
+
+def test_replay_reports_the_advisory_apart_from_warnings(profile) -> None:
+    s = replay_log(read_shared(need(P_RAISED))[0], profile)
+    assert s["first_warning"] is None and s["warnings"] == 0
+    assert s["oscillation_episodes"] == 1 and s["state_time_s"]["oscillation"] > 25.0
+    assert s["first_oscillation"]["state"] == "oscillation"
+    assert "oscillation advisory" in format_summary(str(P_RAISED), profile, [s])
 
 
 def test_evaluate_counts_the_advisory_in_its_own_column(profile) -> None:

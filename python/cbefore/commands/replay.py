@@ -3,7 +3,8 @@
 The log is read with :func:`cbefore.sources.read_log` and run through the one streaming path,
 :func:`cbefore.stream.run_stream` (input cleaning, resampling to the profile's rate, the
 too-slow rule and the monitor, all in the core), then summarised: duration, telemetry rate,
-first warning and its dt_LOC, the number of warning episodes, first "LOC now", the LOC label
+first warning and its dt_LOC, the number of warning episodes, first "LOC now", the
+bounded-oscillation advisory (first, episodes, time; not a warning), the LOC label
 from attitude (paper eq. 1) and the lead time, the input account (rows dropped, gaps, too-slow
 spells), time per state and per degraded reason, and data-quality issues. ``--json`` prints
 the summary as one JSON object, ``--events`` writes one JSON line per change of state or
@@ -193,6 +194,7 @@ def replay_log(
     t, state, dt_loc = res.t, res.state, res.dt_loc_s
     label = None if log.attitude is None else loc_time_by_rule(log.attitude, label_rule)
     episodes = onsets(res.warning)
+    oscillation = onsets(res.oscillation)
     loc_rows = np.flatnonzero(res.loc_now | (state == STATE_CODES["loc"]))
 
     def at(i: int | None) -> dict[str, Any] | None:
@@ -231,6 +233,8 @@ def replay_log(
         "processed_samples": len(res),
         "first_warning": first_warning,
         "first_loc_now": at(int(loc_rows[0]) if loc_rows.size else None),
+        "first_oscillation": at(int(oscillation[0]) if oscillation.size else None),
+        "oscillation_episodes": int(oscillation.size),
         "loc_label": (None if label is None else {"t_s": label, "t_log_s": log.to_log_time(label)}),
         "label_rule": label_rule.text,
         "attitude_available": log.attitude is not None,
@@ -287,6 +291,13 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         n = s["warnings"]
         out.append(f"  first warning:  {w}   ({n} warning episode{'s' if n != 1 else ''})")
         out.append(f"  first LOC now:  {_fmt_t(s['first_loc_now'], tl)}")
+        if s["oscillation_episodes"]:
+            n, dur = s["oscillation_episodes"], s["state_time_s"]["oscillation"]
+            out.append(
+                f"  oscillation advisory (bounded, motors saturated; not a LOC warning): "
+                f"{_fmt_t(s['first_oscillation'], tl)} ({n} episode{'s' if n != 1 else ''}, "
+                f"{dur:.1f} s)"
+            )
         if s["attitude_available"]:
             est = ", estimated attitude" if s.get("attitude_source") == "estimated" else ""
             rule = s.get("label_rule", "eq1")
