@@ -14,6 +14,7 @@ Layout, one concept per module; every decision is a plain class with time passed
 * :mod:`~cbefore.daemon.limiter`: STATUSTEXT rate limit and de-duplication;
 * :mod:`~cbefore.daemon.states`, :mod:`~cbefore.daemon.texts`: state codes on the wire, texts;
 * :mod:`~cbefore.daemon.clock`: the sender clock between samples;
+* :mod:`~cbefore.daemon.attitude`: the tilt from ATTITUDE for the oscillation advisory;
 * :mod:`~cbefore.daemon.config`: :class:`DaemonConfig` and its checks;
 * :mod:`~cbefore.daemon.events`: the JSONL event log;
 * :mod:`~cbefore.daemon.link`: connection strings, pymavlink connections (I/O);
