@@ -5,7 +5,7 @@
 
 For each flight of ``docs/results/sitl_manifest.json`` (the SITL profiles of
 ``benches/reference_result.py --only-sitl``, calibrated on ``nominal-aggressive-1`` only), it
-reports the times that decide the rule (docs/algorithm.md section 9): when the rotor-speed
+reports the times that decide the rule (docs/algorithm.md section 14): when the rotor-speed
 amplitude ``A`` first reaches ``amplitude_on`` in flight, when the tilt first exceeds 60 deg,
 the LOC label and the first LOC warning without the advisory. Then, for a grid of
 ``trigger_s``, the whole SITL evaluation (``cbefore.evaluation.evaluate``, the command's code)
@@ -135,7 +135,7 @@ def main() -> int:
         "# Bounded-oscillation advisory on the ArduPilot SITL set",
         "",
         "Made by `python benches/oscillation_advisory.py` (module doc: what it measures). "
-        "Rule and parameters: docs/algorithm.md section 9. Times in s on each log's `t_s` "
+        "Rule and parameters: docs/algorithm.md section 14. Times in s on each log's `t_s` "
         "clock. These are the flights `trigger_s` was chosen on: not held out.",
         "",
         "## What decides the rule (2sig profile, advisory off)",

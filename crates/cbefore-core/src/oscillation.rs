@@ -1,5 +1,5 @@
 //! The bounded-oscillation advisory: a sustained, motor-saturated limit cycle whose attitude
-//! stays bounded, told apart from a loss of control (docs/algorithm.md section 9).
+//! stays bounded, told apart from a loss of control (docs/algorithm.md section 14).
 //!
 //! A rate controller with too much gain (ArduCopter rate P or D raised, P 1.0 with a 5 Hz gyro
 //! filter) can settle into a violent but bounded limit cycle: the motors bang between their

@@ -1,6 +1,6 @@
 """The vehicle's tilt for the core's bounded-oscillation advisory, from the ATTITUDE stream.
 
-The advisory (docs/algorithm.md section 9) replaces a LOC warning only while the attitude is
+The advisory (docs/algorithm.md section 14) replaces a LOC warning only while the attitude is
 known and bounded, so the tilt it gets must be current: :class:`TiltFeed` keeps the last
 ATTITUDE's ``max(|roll|, |pitch|)`` in degrees and reports it as unknown (NaN) once it is older
 than ``fresh_s`` of local time (PX4 sends ATTITUDE at ``attitude_hz``, ArduPilot with each ESC

@@ -77,7 +77,7 @@ def state_message(
     if state == "forecast":
         dt = f"{dt_loc_s:.2f}s" if dt_loc_s is not None and math.isfinite(dt_loc_s) else "?"
         return mav.MAV_SEVERITY_WARNING, f"cbefore: LOC in {dt}", "forecast"
-    if state == "oscillation":  # an advisory, not a LOC warning (docs/algorithm.md section 9)
+    if state == "oscillation":  # an advisory, not a LOC warning (docs/algorithm.md section 14)
         return mav.MAV_SEVERITY_WARNING, OSCILLATION_TEXT, "oscillation"
     if reason == "rotors_stopped":  # warming_up or degraded: either way not monitored
         sev, text = _REASON_TEXTS[reason]

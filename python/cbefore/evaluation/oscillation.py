@@ -1,7 +1,7 @@
 """The bounded-oscillation advisory in an evaluation: its own outcome, never a LOC warning.
 
 The core replaces ``nominal``, ``forecast`` and ``loc`` by the ``oscillation`` state while a
-sustained motor-saturated oscillation keeps the attitude bounded (docs/algorithm.md section 9),
+sustained motor-saturated oscillation keeps the attitude bounded (docs/algorithm.md section 14),
 and issues no time to LOC then, so :func:`cbefore.evaluation.baselines.cascade_warnings` (onsets
 of a finite ``dt_loc_s``) does not count it. What it does count, honestly: a LOC warning that
 started *before* the advisory took over is a LOC warning (a SysID FP on a nominal flight), even
