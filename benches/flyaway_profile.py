@@ -305,7 +305,11 @@ HEAD = ("| candidate | platform | yaw-LOC TP | early FP | SysID FP | flyaways be
         "lead) | forecast error mean (std), s | LOC lead median, s |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
 
 
-SITL_NOMINAL = Path("/work/shared/data/sitl/ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog")
+SITL_NOMINAL = (
+    Path(__file__).resolve().parents[2]
+    / "shared/data/sitl"
+    / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+)  # ../shared beside the checkout
 SITL_MANIFEST = REPO / "docs/results/sitl_flyaway_manifest.json"
 SITL_DATA = REPO / "data/sitl-flyaway"
 SITL_LAYOUT, SITL_RATE = "ardupilot-quadplus", 200.0

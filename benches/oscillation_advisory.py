@@ -33,7 +33,7 @@ from cbefore.stream import run_stream
 
 REPO = Path(__file__).resolve().parents[1]
 MANIFEST = REPO / "docs" / "results" / "sitl_manifest.json"
-DATA_ROOT = Path("/work/shared/data/sitl")
+DATA_ROOT = Path(__file__).resolve().parents[2] / "shared/data/sitl"  # ../shared, as in CI
 TRIGGERS_S = (0.5, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
 TILT_LIMIT_DEG = 60.0
 

@@ -7,9 +7,9 @@
    calibration set (seeds 1000..); four profiles calibrated on the calibration set only: the
    paper's three signals {u_p,u_q,u_r} and {u_p,u_q}, each with the data-driven and the
    assumed LOC distribution; ``cbefore evaluate --baselines`` on the evaluation set.
-2. Real Betaflight logs (/work/shared/data/real, nominal only): false alarms of the
+2. Real Betaflight logs (../shared/data/real, nominal only): false alarms of the
    simulator-calibrated cinego profiles and of the built-in profile.
-3. ArduPilot SITL tlogs (/work/shared/data/sitl, 200 Hz, Quad-Plus motor order): profiles at
+3. ArduPilot SITL tlogs (../shared/data/sitl, 200 Hz, Quad-Plus motor order): profiles at
    200 Hz calibrated on ``nominal-aggressive-1`` (assumed LOC), evaluated on the other logs
    (LOC from attitude, manoeuvre start = the first gain change, from the data README).
 
@@ -31,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path("/work/shared/data")
+#: ``../shared/data`` beside the checkout, as in CI.
+SHARED = (REPO.parent / "shared").resolve() / "data"
 PRESET = {"cinego": "cinego", "datacan75": "datacan75"}
 SIGNAL_SETS = {"3sig": "u_p,u_q,u_r", "2sig": "u_p,u_q"}
 
@@ -52,10 +53,23 @@ SITL_CALIBRATION = "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
 COMMANDS: list[str] = []
 
 
+def portable(text: str) -> str:
+    """``text`` with this checkout's absolute paths written as the repository's relative ones
+    (``docs/...``, ``../shared/...``), so the recorded commands and outputs read the same on
+    any machine."""
+    for root, shown in (
+        (REPO.parent / "shared", "../shared"),
+        (SHARED.parent, "../shared"),
+        (REPO, "."),
+    ):
+        text = text.replace(f"{root}/", "" if shown == "." else f"{shown}/")
+    return text
+
+
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a cbefore command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
-    COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    COMMANDS.append(portable(shown) + (f" > {stdout.name}" if stdout else ""))
     return run_checked(args, shown, stdout)
 
 
@@ -68,9 +82,10 @@ def run_checked(args: list[str], shown: str, stdout: Path | None = None) -> str:
         sys.stderr.write(res.stdout + res.stderr)
         raise SystemExit(f"command failed ({res.returncode}): {shown}")
     print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
+    out = portable(res.stdout)
     if stdout is not None:
-        stdout.write_text(res.stdout, encoding="utf-8")
-    return res.stdout
+        stdout.write_text(out, encoding="utf-8")
+    return out
 
 
 def name_calibration_flights(profile: Path, files: list[Path]) -> None:

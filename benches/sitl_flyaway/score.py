@@ -9,11 +9,12 @@ from __future__ import annotations
 import csv
 import json
 import shlex
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from reference_result import portable, run_checked  # benches/: the same runner
 
 SHARED_SITL = Path(__file__).resolve().parents[3] / "shared" / "data" / "sitl"
 NOMINAL = SHARED_SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
@@ -21,11 +22,7 @@ PROFILES = {"default 3sig": "u_p,u_q,u_r", "2sig": "u_p,u_q"}
 
 
 def _run(cmd: list[str], out: Path | None = None) -> str:
-    print("$ " + shlex.join(cmd), flush=True)
-    r = subprocess.run(cmd, check=True, capture_output=True, text=True)
-    if out is not None:
-        out.write_text(r.stdout)
-    return r.stdout
+    return run_checked(cmd, shlex.join(cmd), out)
 
 
 def _cli() -> list[str]:
@@ -58,7 +55,7 @@ def run(manifest: Path, data: Path, out_md: Path, layout: str, study: str = "") 
             f"sitl 200 Hz {label} assumed-LOC",
         ]
         _run(cmd)
-        commands.append(shlex.join(cmd[2:]).replace(str(tmp), "$TMP"))
+        commands.append(portable(shlex.join(cmd[2:]).replace(str(tmp), "$TMP")))
         prof_args += ["--profile", f"{label}={p}"]
     per_flight = results / "sitl_flyaway_per_flight.csv"
     cmd = [
@@ -76,7 +73,7 @@ def run(manifest: Path, data: Path, out_md: Path, layout: str, study: str = "") 
         "--no-progress",
     ]
     text = _run(cmd, results / "sitl_flyaway_evaluate.txt")
-    commands.append(shlex.join(cmd[2:]).replace(str(tmp), "$TMP"))
+    commands.append(portable(shlex.join(cmd[2:]).replace(str(tmp), "$TMP")))
     doc = json.loads(manifest.read_text())
     with per_flight.open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
