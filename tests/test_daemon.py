@@ -140,12 +140,14 @@ def test_gap_loss_dup_reorder_corrupt_and_intruder(
     names = [e["state"] for e in after]
     # Fresh windows after the gap: inactive, then warming up, then nominal. On a loaded machine
     # the fake autopilot itself can stall for > 50 ms; the daemon then (correctly) reports
-    # another gap, so only the order of the recovery is asserted, and any extra degraded
-    # state must be a gap.
+    # another gap, or too slow when the stream resumes in a burst after the silence, so only
+    # the order of the recovery is asserted, and any extra degraded state must be one of these
+    # two timing reasons (never what the drop/dup/reorder/corrupt faults would wrongly cause:
+    # invalid input, a lost detector, a flat signal).
     assert names and names[0] == "inactive", names[:5]
     assert "warming_up" in names and "nominal" in names[names.index("warming_up") :], names
     extra = [e for e in after if e["state"] == "degraded"]
-    assert all(e.get("reason") == "gap" for e in extra), extra[:3]
+    assert all(e.get("reason") in ("gap", "too_slow") for e in extra), extra[:3]
     # the gap itself raises no alert; the manoeuvre (flight time 8 s) does, before LOC
     stream_start = fake.stream_start_mono
     assert stream_start is not None
