@@ -1,0 +1,211 @@
+"""What tells a flyaway warning from a loss-of-control warning, at warning time (issue 17).
+
+    python benches/flyaway_kind_study.py [--sim-only | --sitl-only]
+
+For every warning of the monitor (the first warning of each flight, and every warning sample
+until the event), what the daemon could know then:
+
+* the vehicle's altitude above its commanded altitude and its climb rate, as ArduPilot and PX4
+  send them over MAVLink (``NAV_CONTROLLER_OUTPUT.alt_error``, ``GLOBAL_POSITION_INT``): on the
+  simulator the flight's own altitude and the pilot's hover altitude sampled at 10 Hz (the
+  GLOBAL_POSITION_INT rate of the SITL tlogs); on the SITL tlogs their GLOBAL_POSITION_INT
+  and the recorder's commanded altitude (the manifest's ``commanded_alt_m``: the tlogs do not
+  carry NAV_CONTROLLER_OUTPUT);
+* which of the profile's signal pairs carries the warning (the flyaway profile's lag-1-sample
+  AR(2) pair against its 10 ms pair): each pair's mean posterior at the window that fired.
+
+Simulator: the flyaway profile of docs/results/flyaway_profile.md (calibrated on yaw-LOC and
+nominal flights only), calibration seeds 1000.. (to choose a rule) and held-out seeds 0..
+(flyaway 0-19, yaw-LOC 0-49, nominal 0-23). SITL: the vibration set of data/sitl-flyaway and
+the shared SITL LOC crashes, with the 3-signal C-BeFore profile of docs/results/sitl_flyaway.md.
+Prints markdown tables (docs/results/flyaway_kind.md quotes them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cbefore import Profile
+from cbefore.calibration import calibrate
+from cbefore.evaluation.baselines import cascade_warnings
+from cbefore.evaluation.dataset import FlightSpec, find_flights, load_flight_file
+from cbefore.flyaway_kind import VerticalState, tlog_vertical_track, warning_kind
+from cbefore.sim.flight import simulate
+from cbefore.stream import run_stream
+
+REPO = Path(__file__).resolve().parents[1]
+PROFILES = REPO / "docs/results/flyaway_profile"
+SITL = Path("/work/shared/data/sitl")
+SITL_NOMINAL = SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
+SITL_LOC = sorted(p for p in SITL.glob("*crash.tlog"))
+SITL_MANIFEST = REPO / "docs/results/sitl_flyaway_manifest.json"
+SITL_DATA = REPO / "data/sitl-flyaway"
+POS_HZ = 10.0  # GLOBAL_POSITION_INT rate of the SITL tlogs
+
+
+@dataclass
+class Row:
+    flight: str
+    kind: str  # flyaway / yaw-LOC / nominal / control / altitude loss
+    split: str
+    t_warn: float | None  # first warning at or after the onset
+    event_s: float | None  # flyaway label or LOC label
+    above_m: float | None  # above the commanded altitude at the first warning
+    climb_mps: float | None
+    lag1_share: float | None  # lag-1 pair's share of the fired window's posterior
+    said: str | None  # warning_kind at the first warning
+    said_any: str | None  # "flyaway" if any warning sample before the event says so
+
+
+def sample_track(t: np.ndarray, alt: np.ndarray, target: float) -> tuple[np.ndarray, ...]:
+    """The altitude as a 10 Hz position message carries it: (times, above target, climb)."""
+    ts = np.arange(t[0], t[-1], 1.0 / POS_HZ)
+    a = np.interp(ts, t, alt)
+    climb = np.gradient(a, ts) if len(ts) > 1 else np.zeros_like(a)
+    return ts, a - target, climb
+
+
+def vertical_at(track: tuple[np.ndarray, ...], t: float) -> VerticalState | None:
+    ts, above, climb = track
+    i = int(np.searchsorted(ts, t, side="right")) - 1
+    if i < 0:
+        return None
+    return VerticalState(float(above[i]), float(climb[i]))
+
+
+def lag1_share(res, i: int, lag1: np.ndarray) -> float | None:  # type: ignore[no-untyped-def]
+    post = np.asarray(res.posterior)[i]  # (K, d)
+    wp = np.asarray(res.window_probability)[i]
+    if not np.any(np.isfinite(wp)):
+        return None
+    w = int(np.nanargmax(wp))
+    a, b = np.nanmean(post[lag1, w]), np.nanmean(post[~lag1, w])
+    return float(a / (a + b)) if a + b > 0 else None
+
+
+def score_flight(name, kind, split, log, prof, event_s, onset, track):  # type: ignore[no-untyped-def]
+    res = run_stream(log, prof)
+    lag1 = np.array([s.endswith("l1") for s in prof.signals])
+    w = cascade_warnings(res)
+    t = np.asarray(res.t)
+    warn = np.isfinite(np.asarray(res.dt_loc_s))
+    after = [float(x) for x in w.t_onset if onset is None or x >= onset]
+    if not after:
+        return Row(name, kind, split, None, event_s, None, None, None, None, None)
+    tw = after[0]
+    i = int(np.searchsorted(t, tw))
+    v = vertical_at(track, tw) if track is not None else None
+    said = warning_kind(v)
+    end = event_s if event_s is not None else t[-1] + 1
+    idx = np.flatnonzero(warn & (t >= tw) & (t < end))
+    any_fly = any(warning_kind(vertical_at(track, float(t[j]))) == "flyaway" for j in idx[::25])
+    return Row(name, kind, split, tw, event_s, None if v is None else v.above_target_m,
+               None if v is None else v.climb_mps,
+               lag1_share(res, i, lag1) if lag1.any() else None, said,
+               "flyaway" if any_fly else said)  # fmt: skip
+
+
+def sim_rows(plat: str) -> list[Row]:
+    prof = Profile.from_json((PROFILES / f"{plat}_mix_l1w125m25_d50_l0.45.json").read_text())
+    rows: list[Row] = []
+    plan = [("flyaway", "cal", range(1000, 1010)), ("yaw-loc", "cal", range(1000, 1010)),
+            ("flyaway", "held-out", range(20)), ("yaw-loc", "held-out", range(50)),
+            ("nominal", "held-out", range(24))]  # fmt: skip
+    for scen, split, seeds in plan:
+        for s in seeds:
+            f = simulate(scen, plat, s)
+            ev = f.flyaway_time_s if scen == "flyaway" else f.loc_time_s
+            if scen == "flyaway" and ev is None:
+                ev = f.loc_time_s  # crashed before climbing 3 m: the crash is its event
+            track = sample_track(f.t_s, f.altitude_m, float(f.params["hover_alt_m"]))
+            kind = {"yaw-loc": "yaw-LOC"}.get(scen, scen)
+            rows.append(score_flight(f"{plat}_{scen}_{s}", kind, split, f.to_log(), prof, ev,
+                                     f.manoeuvre_start_s, track))  # fmt: skip
+    return rows
+
+
+def sitl_rows() -> list[Row]:
+    cal = load_flight_file(FlightSpec(path=str(SITL_NOMINAL)))
+    prof = calibrate([fl.log for fl in cal], preset="cinego", layout="ardupilot-quadplus",
+                     rate_hz=200, signals=["u_p", "u_q", "u_r"], name="sitl 3sig").profile  # fmt: skip
+    doc = json.loads(SITL_MANIFEST.read_text(encoding="utf-8"))
+    meta = {Path(f["file"]).name: f for f in doc["flights"]}
+    rows: list[Row] = []
+    for spec in find_flights(SITL_MANIFEST, SITL_DATA):
+        for fl in load_flight_file(spec):
+            m = meta[Path(fl.name).name]
+            lab = fl.labels
+            kind = ("flyaway" if lab.flyaway_time_s is not None else
+                    "altitude loss" if "loss" in m["outcome"] else "control")  # fmt: skip
+            tr = tlog_vertical_track(Path(SITL_DATA / m["file"]), fl.log, m["commanded_alt_m"])
+            track = (tr.t_s, tr.above_target_m, tr.climb_mps)
+            rows.append(score_flight(Path(fl.name).stem, kind, m["split"], fl.log, prof,
+                                     lab.flyaway_time_s, lab.manoeuvre_start_s, track))  # fmt: skip
+    for p in SITL_LOC:
+        for fl in load_flight_file(FlightSpec(path=str(p))):
+            tr = tlog_vertical_track(p, fl.log, None)
+            track = (tr.t_s, tr.above_target_m, tr.climb_mps)
+            rows.append(score_flight(p.stem, "LOC crash", "-", fl.log, prof, fl.labels.loc_time_s,
+                                     fl.labels.manoeuvre_start_s, track))  # fmt: skip
+    return rows
+
+
+def _f(x: float | None, d: int = 2) -> str:
+    return "–" if x is None else f"{x:.{d}f}"
+
+
+def table(rows: Sequence[Row]) -> None:
+    print("| flight | kind | split | first warning, s | event, s | above commanded, m | climb, "
+          "m/s | lag-1 share | said at 1st warning | said before the event |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r.flight} | {r.kind} | {r.split} | {_f(r.t_warn)} | {_f(r.event_s)} | "
+              f"{_f(r.above_m)} | {_f(r.climb_mps)} | {_f(r.lag1_share)} | {r.said or '–'} | "
+              f"{r.said_any or '–'} |")  # fmt: skip
+
+
+def confusion(rows: Sequence[Row], title: str) -> None:
+    print(f"\n{title}: warned flights (first warning at/after the onset and before the event) "
+          "by what the rule said at the first warning / at any warning sample before the event")
+    print("| true kind | split | warned | said flyaway (1st) | said LOC (1st) | said flyaway "
+          "(any) | not warned |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    keys = sorted({(r.kind, r.split) for r in rows})
+    for kind, split in keys:
+        rs = [r for r in rows if r.kind == kind and r.split == split]
+        w = [r for r in rs if r.t_warn is not None and (r.event_s is None or r.t_warn < r.event_s)]
+        fly1 = sum(r.said == "flyaway" for r in w)
+        anyf = sum(r.said_any == "flyaway" for r in w)
+        print(f"| {kind} | {split} | {len(w)}/{len(rs)} | {fly1} | {len(w) - fly1} | {anyf} | "
+              f"{len(rs) - len(w)} |")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sim-only", action="store_true")
+    ap.add_argument("--sitl-only", action="store_true")
+    ap.add_argument("--platforms", default="cinego,datacan75")
+    a = ap.parse_args(argv)
+    if not a.sitl_only:
+        for plat in a.platforms.split(","):
+            rows = sim_rows(plat)
+            print(f"\n## Simulator, {plat}\n")
+            table(rows)
+            confusion(rows, f"{plat}")
+    if not a.sim_only:
+        rows = sitl_rows()
+        print("\n## ArduCopter SITL\n")
+        table(rows)
+        confusion(rows, "SITL")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
