@@ -36,7 +36,13 @@ from cbefore import Profile
 from cbefore.calibration import calibrate
 from cbefore.evaluation.baselines import cascade_warnings
 from cbefore.evaluation.dataset import FlightSpec, find_flights, load_flight_file
-from cbefore.flyaway_kind import VerticalState, tlog_vertical_track, warning_kind
+from cbefore.flyaway_kind import (
+    KindRule,
+    VerticalTrack,
+    tlog_vertical_track,
+    vertical_says_flyaway,
+    warning_kind,
+)
 from cbefore.sim.flight import simulate
 from cbefore.stream import run_stream
 
@@ -53,62 +59,51 @@ POS_HZ = 10.0  # GLOBAL_POSITION_INT rate of the SITL tlogs
 @dataclass
 class Row:
     flight: str
-    kind: str  # flyaway / yaw-LOC / nominal / control / altitude loss
+    kind: str  # flyaway / yaw-LOC / nominal / control / altitude loss / LOC crash
     split: str
     t_warn: float | None  # first warning at or after the onset
     event_s: float | None  # flyaway label or LOC label
     above_m: float | None  # above the commanded altitude at the first warning
     climb_mps: float | None
-    lag1_share: float | None  # lag-1 pair's share of the fired window's posterior
-    said: str | None  # warning_kind at the first warning
-    said_any: str | None  # "flyaway" if any warning sample before the event says so
+    share: float | None  # oscillation signals' share of the fired window's posterior
+    by_signals: bool = False  # at the first warning: the share says flyaway
+    by_vertical: bool = False  # at the first warning: the vertical state says flyaway
+    said: str | None = None  # warning_kind at the first warning
+    said_any: str | None = None  # "flyaway" if any warning row before the event says so
 
 
-def sample_track(t: np.ndarray, alt: np.ndarray, target: float) -> tuple[np.ndarray, ...]:
-    """The altitude as a 10 Hz position message carries it: (times, above target, climb)."""
+def sample_track(t: np.ndarray, alt: np.ndarray, target: float) -> VerticalTrack:
+    """The altitude as a 10 Hz position message carries it."""
     ts = np.arange(t[0], t[-1], 1.0 / POS_HZ)
     a = np.interp(ts, t, alt)
     climb = np.gradient(a, ts) if len(ts) > 1 else np.zeros_like(a)
-    return ts, a - target, climb
-
-
-def vertical_at(track: tuple[np.ndarray, ...], t: float) -> VerticalState | None:
-    ts, above, climb = track
-    i = int(np.searchsorted(ts, t, side="right")) - 1
-    if i < 0:
-        return None
-    return VerticalState(float(above[i]), float(climb[i]))
-
-
-def lag1_share(res, i: int, lag1: np.ndarray) -> float | None:  # type: ignore[no-untyped-def]
-    post = np.asarray(res.posterior)[i]  # (K, d)
-    wp = np.asarray(res.window_probability)[i]
-    if not np.any(np.isfinite(wp)):
-        return None
-    w = int(np.nanargmax(wp))
-    a, b = np.nanmean(post[lag1, w]), np.nanmean(post[~lag1, w])
-    return float(a / (a + b)) if a + b > 0 else None
+    return VerticalTrack(ts, a - target, climb)
 
 
 def score_flight(name, kind, split, log, prof, event_s, onset, track):  # type: ignore[no-untyped-def]
     res = run_stream(log, prof)
-    lag1 = np.array([s.endswith("l1") for s in prof.signals])
+    rule = KindRule(prof)
     w = cascade_warnings(res)
     t = np.asarray(res.t)
+    post = np.asarray(res.posterior)
+    wp = np.asarray(res.window_probability)
     warn = np.isfinite(np.asarray(res.dt_loc_s))
     after = [float(x) for x in w.t_onset if onset is None or x >= onset]
     if not after:
-        return Row(name, kind, split, None, event_s, None, None, None, None, None)
+        return Row(name, kind, split, None, event_s, None, None, None)
     tw = after[0]
     i = int(np.searchsorted(t, tw))
-    v = vertical_at(track, tw) if track is not None else None
-    said = warning_kind(v)
+    v = track.at(tw)
+    share = rule.share(post[i].tolist(), wp[i].tolist())
+    said = warning_kind(share, v)
     end = event_s if event_s is not None else t[-1] + 1
     idx = np.flatnonzero(warn & (t >= tw) & (t < end))
-    any_fly = any(warning_kind(vertical_at(track, float(t[j]))) == "flyaway" for j in idx[::25])
+    any_fly = any(
+        rule.kind(post[j].tolist(), wp[j].tolist(), track.at(float(t[j]))) == "flyaway" for j in idx
+    )
     return Row(name, kind, split, tw, event_s, None if v is None else v.above_target_m,
-               None if v is None else v.climb_mps,
-               lag1_share(res, i, lag1) if lag1.any() else None, said,
+               None if v is None else v.climb_mps, share,
+               warning_kind(share, None) == "flyaway", vertical_says_flyaway(v), said,
                "flyaway" if any_fly else said)  # fmt: skip
 
 
@@ -144,14 +139,12 @@ def sitl_rows() -> list[Row]:
             lab = fl.labels
             kind = ("flyaway" if lab.flyaway_time_s is not None else
                     "altitude loss" if "loss" in m["outcome"] else "control")  # fmt: skip
-            tr = tlog_vertical_track(Path(SITL_DATA / m["file"]), fl.log, m["commanded_alt_m"])
-            track = (tr.t_s, tr.above_target_m, tr.climb_mps)
+            track = tlog_vertical_track(SITL_DATA / m["file"], fl.log, m["commanded_alt_m"])
             rows.append(score_flight(Path(fl.name).stem, kind, m["split"], fl.log, prof,
                                      lab.flyaway_time_s, lab.manoeuvre_start_s, track))  # fmt: skip
     for p in SITL_LOC:
         for fl in load_flight_file(FlightSpec(path=str(p))):
-            tr = tlog_vertical_track(p, fl.log, None)
-            track = (tr.t_s, tr.above_target_m, tr.climb_mps)
+            track = tlog_vertical_track(p, fl.log, None)
             rows.append(score_flight(p.stem, "LOC crash", "-", fl.log, prof, fl.labels.loc_time_s,
                                      fl.labels.manoeuvre_start_s, track))  # fmt: skip
     return rows
@@ -163,28 +156,35 @@ def _f(x: float | None, d: int = 2) -> str:
 
 def table(rows: Sequence[Row]) -> None:
     print("| flight | kind | split | first warning, s | event, s | above commanded, m | climb, "
-          "m/s | lag-1 share | said at 1st warning | said before the event |")  # fmt: skip
+          "m/s | oscillation share | said at 1st warning | said before the event |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r.flight} | {r.kind} | {r.split} | {_f(r.t_warn)} | {_f(r.event_s)} | "
-              f"{_f(r.above_m)} | {_f(r.climb_mps)} | {_f(r.lag1_share)} | {r.said or '–'} | "
+              f"{_f(r.above_m)} | {_f(r.climb_mps)} | {_f(r.share)} | {r.said or '–'} | "
               f"{r.said_any or '–'} |")  # fmt: skip
 
 
 def confusion(rows: Sequence[Row], title: str) -> None:
-    print(f"\n{title}: warned flights (first warning at/after the onset and before the event) "
-          "by what the rule said at the first warning / at any warning sample before the event")
-    print("| true kind | split | warned | said flyaway (1st) | said LOC (1st) | said flyaway "
-          "(any) | not warned |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+    print(
+        f"\n{title}: warned flights (first warning at/after the onset and before the event) "
+        "by what the rule said at the first warning / at any warning sample before the event"
+    )
+    print("| true kind | split | warned | said flyaway (1st) | said LOC (1st) | of which by "
+          "signals / by vertical state | said flyaway (any warning row before the event) | "
+          "not warned |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     keys = sorted({(r.kind, r.split) for r in rows})
     for kind, split in keys:
         rs = [r for r in rows if r.kind == kind and r.split == split]
         w = [r for r in rs if r.t_warn is not None and (r.event_s is None or r.t_warn < r.event_s)]
         fly1 = sum(r.said == "flyaway" for r in w)
         anyf = sum(r.said_any == "flyaway" for r in w)
-        print(f"| {kind} | {split} | {len(w)}/{len(rs)} | {fly1} | {len(w) - fly1} | {anyf} | "
-              f"{len(rs) - len(w)} |")
+        sig = sum(r.by_signals for r in w)
+        ver = sum(r.by_vertical for r in w)
+        print(
+            f"| {kind} | {split} | {len(w)}/{len(rs)} | {fly1} | {len(w) - fly1} | "
+            f"{sig} / {ver} | {anyf} | {len(rs) - len(w)} |"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -205,9 +205,10 @@ def test_core_gap_degraded_within_100ms_and_fresh_windows(profile: cbefore.Profi
     core = DaemonCore(profile, DaemonConfig(), now=0.0)
     acts = [(0.0, a) for a in core.on_message(msgs.heartbeat(), 0.0)]
     reqs = [a for _, a in acts if isinstance(a, SetMessageInterval)]
-    assert {r.message_id for r in reqs} == {291, 30} and reqs[0].interval_us == 2000
-    core.on_message(msgs.ack(), 0.01)
-    core.on_message(msgs.ack(), 0.01)
+    # ESC_STATUS, ATTITUDE and GLOBAL_POSITION_INT (the flyaway kind's vertical state)
+    assert {r.message_id for r in reqs} == {291, 30, 33} and reqs[0].interval_us == 2000
+    for _ in reqs:
+        core.on_message(msgs.ack(), 0.01)
     t0 = 1.0
     acts += drive(core, msgs, flight, t0, skip=lambda t: 3.0 <= t < 3.6)
     states = state_changes(acts)
@@ -301,8 +302,8 @@ def test_core_requests_nothing_into_a_closed_link(profile: cbefore.Profile) -> N
     into "no COMMAND_ACK" notices; the first traffic after the reconnect requests again."""
     flight = simulate("nominal", "cinego", 0, duration_s=3.0)
     core, msgs = core_with_vehicle(profile)
-    core.on_message(msgs.ack(), 0.01)  # both first requests acknowledged
-    core.on_message(msgs.ack(), 0.01)
+    for _ in range(3):  # the first requests acknowledged (ESC, ATTITUDE, position)
+        core.on_message(msgs.ack(), 0.01)
     drive(core, msgs, flight, 1.0)  # the stream flows until local 4.0
     acts = core.on_link_closed(4.1)
     for k in range(1600):  # 16 s of timer while the runner reconnects
@@ -311,7 +312,7 @@ def test_core_requests_nothing_into_a_closed_link(profile: cbefore.Profile) -> N
     acts = core.on_link_opened(20.2) + core.on_message(msgs.heartbeat(), 20.3)
     acts += core.on_timer(20.31)
     reqs, _ = _requests_and_ack_notices(acts)
-    assert {r.message_id for r in reqs} == {291, 30}
+    assert {r.message_id for r in reqs} == {291, 30, 33}
 
 
 def test_core_silent_link_requests_time_out_only_while_heard(profile: cbefore.Profile) -> None:
@@ -319,17 +320,17 @@ def test_core_silent_link_requests_time_out_only_while_heard(profile: cbefore.Pr
     still up; once the link is lost (3 s) those requests are forgotten, not reported."""
     flight = simulate("nominal", "cinego", 0, duration_s=3.0)
     core, msgs = core_with_vehicle(profile)
-    core.on_message(msgs.ack(), 0.01)
-    core.on_message(msgs.ack(), 0.01)
+    for _ in range(3):  # ESC, ATTITUDE, position
+        core.on_message(msgs.ack(), 0.01)
     drive(core, msgs, flight, 1.0)
     acts: list[Any] = []
     for k in range(1600):
         acts += core.on_timer(4.01 + k * 0.01)
     reqs, notes = _requests_and_ack_notices(acts)
     assert core.link_lost and notes == [], notes
-    assert reqs and all(a.message_id in (291, 30) for a in reqs)
-    # only the requests of the 3 s before the loss (at 2 s after the stream stopped)
-    assert len(reqs) == 2
+    assert reqs and all(a.message_id in (291, 30, 33) for a in reqs)
+    # only the requests of the 3 s before the loss (at 2 s after the stream stopped): one round
+    assert len(reqs) == 3
 
 
 def test_core_rate_drop_notice_names_a_drop_not_the_stream_rate(

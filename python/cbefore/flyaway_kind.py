@@ -1,50 +1,64 @@
-"""The kind of a warning: a flyaway or a loss of control, from the vehicle's vertical state.
+"""The kind of a warning: a flyaway or a loss of control (issue 17).
 
-The monitor warns of a loss of control (``forecast``/``loc``) from rotor speeds alone; it does
-not know *which* failure is coming. A flyaway (issue 17; the data sets' label: 3 m above the
-commanded altitude) is the vehicle climbing away from the altitude it was told to hold, which
-the autopilot itself reports over MAVLink and the rotor speeds do not say reliably (measured
-in ``benches/flyaway_kind_study.py``, docs/results/flyaway_kind.md: the flyaway profile's
-signal pairs do not separate the kinds on SITL, the climb does). So the rule lives here, once,
-on the vehicle state the core never sees, and replay, evaluate and the daemon use it alike:
+The monitor warns (``forecast``/``loc``) from rotor speeds; which failure is coming is a
+second question, answered here once for replay, evaluate and the daemon alike (measured in
+``benches/flyaway_kind_study.py``, docs/results/flyaway_kind.md). Two sources, either says
+``flyaway``:
 
-* :class:`VerticalState`: the altitude above the commanded one (ArduPilot
-  ``NAV_CONTROLLER_OUTPUT.alt_error`` is commanded minus current, so ``-alt_error``) and the
-  climb rate (``-GLOBAL_POSITION_INT.vz``, or ``VFR_HUD.climb``), either unknown (None/NaN);
-* :func:`warning_kind`: ``flyaway`` when the vehicle is at least
-  :data:`FLYAWAY_ABOVE_TARGET_M` above its commanded altitude while climbing at least
-  :data:`FLYAWAY_CLIMB_MPS`, or, without a commanded altitude, climbing at least
-  :data:`FLYAWAY_CLIMB_ONLY_MPS`; else ``loc`` (a warning of unknown kind stays a LOC warning:
-  the rule only ever adds the flyaway word, never hides a warning);
-* :class:`VerticalTracker`: the daemon's latest vertical state from those messages, dropped
-  when older than :data:`VERTICAL_MAX_AGE_S`;
-* :func:`tlog_vertical_track`: the same messages of a recorded tlog on the reader's ``t_s``
-  clock, for replay and the offline measurements.
+* **which signals carry the warning** (:class:`KindRule`, from the monitor's own per-signal
+  posteriors): a profile's *oscillation* signals are its AR(2) signals at a lag of
+  :data:`OSCILLATION_LAG_SAMPLES` sample, the indicator that resolves the fast resonance of a
+  flyaway (docs/algorithm.md section 12) and stays near 0 on yaw-LOC and nominal flight. When
+  their mean posterior makes at least :data:`OSCILLATION_SHARE` of the posterior at the
+  window that fired, the warning is a flyaway's. A profile without such signals (the paper's
+  AC1 stack) cannot say it this way;
+* **the vehicle's vertical state** (:class:`VerticalState`, from the autopilot's MAVLink
+  messages, which the core never sees): at least :data:`FLYAWAY_ABOVE_TARGET_M` above the
+  commanded altitude (ArduPilot ``NAV_CONTROLLER_OUTPUT.alt_error`` is commanded minus
+  current) while climbing at least :data:`FLYAWAY_CLIMB_MPS` (``-GLOBAL_POSITION_INT.vz`` or
+  ``VFR_HUD.climb``), or, with no commanded altitude known, climbing at least
+  :data:`FLYAWAY_CLIMB_ONLY_MPS`. These are the autopilot's *estimates*: under vibration its
+  EKF can believe it is below the commanded altitude while it climbs (measured on SITL).
+
+Anything else, or nothing known, is ``loc``: the rule only adds the word flyaway to a
+warning, it never raises or hides one. :class:`VerticalTracker` holds the daemon's latest
+vertical state; :func:`tlog_vertical_track` reads it from a recorded tlog on the reader's
+``t_s`` clock.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from cbefore.sources.base import RotorSpeedLog
 
+if TYPE_CHECKING:
+    from cbefore import Profile
+
 __all__ = [
     "FLYAWAY_ABOVE_TARGET_M",
     "FLYAWAY_CLIMB_MPS",
     "FLYAWAY_CLIMB_ONLY_MPS",
     "KINDS",
+    "OSCILLATION_LAG_SAMPLES",
+    "OSCILLATION_SHARE",
     "VERTICAL_MAX_AGE_S",
     "VERTICAL_MESSAGES",
+    "KindRule",
     "VerticalState",
     "VerticalTrack",
     "VerticalTracker",
+    "oscillation_mask",
     "tlog_vertical_track",
+    "vertical_says_flyaway",
     "warning_kind",
 ]
 
@@ -52,6 +66,11 @@ FloatArray = npt.NDArray[np.float64]
 
 #: The kinds a warning can have.
 KINDS = ("loc", "flyaway")
+#: The lag, in samples, of the AR(2) signals that see a flyaway's fast oscillation.
+OSCILLATION_LAG_SAMPLES = 1
+#: Share of the fired window's posterior carried by the oscillation signals that makes a
+#: warning a flyaway's (a majority; measured shares: flyaways >= 0.55, yaw-LOC 0).
+OSCILLATION_SHARE = 0.5
 #: Height above the commanded altitude from which a climbing vehicle is flying away, m.
 FLYAWAY_ABOVE_TARGET_M = 1.0
 #: Climb rate that, with the vehicle above the commanded altitude, makes a flyaway, m/s.
@@ -64,10 +83,6 @@ VERTICAL_MAX_AGE_S = 1.0
 VERTICAL_MESSAGES = ("GLOBAL_POSITION_INT", "NAV_CONTROLLER_OUTPUT", "VFR_HUD")
 
 
-def _known(x: float | None) -> bool:
-    return x is not None and math.isfinite(x)
-
-
 @dataclass(frozen=True)
 class VerticalState:
     """The vehicle's vertical state at one moment (module doc); None or NaN: unknown."""
@@ -76,16 +91,91 @@ class VerticalState:
     climb_mps: float | None
 
 
-def warning_kind(v: VerticalState | None) -> str:
-    """``flyaway`` or ``loc``: the kind of a warning issued while the vehicle is in ``v``
-    (module doc; None: nothing known, a LOC warning)."""
-    if v is None or not _known(v.climb_mps):
-        return "loc"
-    climb = float(v.climb_mps)  # type: ignore[arg-type]
-    if _known(v.above_target_m):
-        above = float(v.above_target_m)  # type: ignore[arg-type]
-        return "flyaway" if above >= FLYAWAY_ABOVE_TARGET_M and climb >= FLYAWAY_CLIMB_MPS else "loc"
-    return "flyaway" if climb >= FLYAWAY_CLIMB_ONLY_MPS else "loc"
+def vertical_says_flyaway(v: VerticalState | None) -> bool:
+    """True when the vertical state ``v`` is a flyaway's (module doc; None: unknown)."""
+    if v is None or v.climb_mps is None or not math.isfinite(v.climb_mps):
+        return False
+    climb = float(v.climb_mps)
+    if v.above_target_m is not None and math.isfinite(v.above_target_m):
+        return v.above_target_m >= FLYAWAY_ABOVE_TARGET_M and climb >= FLYAWAY_CLIMB_MPS
+    return climb >= FLYAWAY_CLIMB_ONLY_MPS
+
+
+def warning_kind(oscillation_share: float | None, vertical: VerticalState | None) -> str:
+    """``flyaway`` or ``loc`` (module doc): the oscillation signals' share of the fired
+    window's posterior (None: the profile has none, or no window has a posterior) and the
+    vehicle's vertical state (None: unknown)."""
+    if oscillation_share is not None and oscillation_share >= OSCILLATION_SHARE:
+        return "flyaway"
+    return "flyaway" if vertical_says_flyaway(vertical) else "loc"
+
+
+def oscillation_mask(profile: Profile) -> list[bool]:
+    """Per stacked signal of ``profile``: True for its oscillation signals (module doc)."""
+    doc = json.loads(profile.to_json())
+    out = []
+    for sig in doc["config"]["signals"]:
+        ind = sig.get("indicator") or {}
+        out.append(ind.get("kind") == "ar2_modulus" and ind.get("lag") == OSCILLATION_LAG_SAMPLES)
+    return out
+
+
+class KindRule:
+    """The kind rule for one profile: which signals are its oscillation signals, found once."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.mask = oscillation_mask(profile)
+        self.has_oscillation_signals = any(self.mask)
+
+    def share(
+        self, posterior: Sequence[Sequence[float]], window_probability: Sequence[float]
+    ) -> float | None:
+        """The oscillation signals' share of the posterior at the window of largest stacked
+        probability (``posterior``: per signal, per window), None when it cannot be said."""
+        if not any(self.mask):
+            return None
+        best, w = -1.0, -1
+        for j, p in enumerate(window_probability):
+            if math.isfinite(p) and p > best:
+                best, w = p, j
+        if w < 0:
+            return None
+        osc = [float(row[w]) for row, m in zip(posterior, self.mask, strict=True) if m]
+        other = [float(row[w]) for row, m in zip(posterior, self.mask, strict=True) if not m]
+        a = _finite_mean(osc)
+        b = _finite_mean(other) if other else 0.0
+        if a is None or b is None or a + b <= 0.0:
+            return None
+        return a / (a + b)
+
+    def kind(
+        self,
+        posterior: Sequence[Sequence[float]],
+        window_probability: Sequence[float],
+        vertical: VerticalState | None,
+    ) -> str:
+        """:func:`warning_kind` of one monitor output and the vertical state at its time."""
+        return warning_kind(self.share(posterior, window_probability), vertical)
+
+    def kinds(self, res: Any, vertical: VerticalTrack | None = None) -> list[str]:
+        """The kind at every row of a run's columns ``res`` (``posterior`` (N, K, d),
+        ``window_probability`` (N, d), ``t`` (N,)), with the vertical state of ``vertical``."""
+        post = np.asarray(res.posterior)
+        wp = np.asarray(res.window_probability)
+        t = np.asarray(res.t)
+        return [
+            self.kind(
+                post[i].tolist(),
+                wp[i].tolist(),
+                None if vertical is None else vertical.at(float(t[i])),
+            )
+            for i in range(len(t))
+        ]
+
+
+def _finite_mean(xs: list[float]) -> float | None:
+    vals = [x for x in xs if math.isfinite(x)]
+    return sum(vals) / len(vals) if vals else None
 
 
 class VerticalTracker:
@@ -120,10 +210,6 @@ class VerticalTracker:
             return None
         return VerticalState(above, climb)
 
-    def kind(self, now: float) -> str:
-        """:func:`warning_kind` of the state at ``now``."""
-        return warning_kind(self.state(now))
-
 
 @dataclass(frozen=True)
 class VerticalTrack:
@@ -140,10 +226,6 @@ class VerticalTrack:
         if i < 0 or t - float(self.t_s[i]) > VERTICAL_MAX_AGE_S:
             return None
         return VerticalState(float(self.above_target_m[i]), float(self.climb_mps[i]))
-
-    def kinds(self, t: FloatArray) -> list[str]:
-        """:func:`warning_kind` at each time of ``t``."""
-        return [warning_kind(self.at(float(x))) for x in t]
 
 
 def tlog_vertical_track(
@@ -173,7 +255,10 @@ def tlog_vertical_track(
             stamp = float(m._timestamp)
             first = stamp if first is None else first
             mtype = m.get_type()
-            if mtype not in VERTICAL_MESSAGES or (m.get_srcSystem(), m.get_srcComponent()) != (1, 1):
+            if mtype not in VERTICAL_MESSAGES or (m.get_srcSystem(), m.get_srcComponent()) != (
+                1,
+                1,
+            ):
                 continue
             if mtype == "GLOBAL_POSITION_INT":
                 t.append(stamp - first)
@@ -192,4 +277,6 @@ def tlog_vertical_track(
         above = np.asarray(rel) - float(commanded_alt_m)
     else:
         above = np.full(len(t_s), np.nan)
-    return VerticalTrack(t_s, np.asarray(above, dtype=np.float64), np.asarray(climb, dtype=np.float64))
+    return VerticalTrack(
+        t_s, np.asarray(above, dtype=np.float64), np.asarray(climb, dtype=np.float64)
+    )

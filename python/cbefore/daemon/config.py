@@ -43,6 +43,7 @@ _RANGES: dict[str, tuple[float, float, str, str]] = {
     "max_rerequest_s": (0.0, 3600.0, "s", ""),
     "ack_timeout_s": (0.0, 60.0, "s", ""),
     "attitude_hz": (0.0, 1000.0, "Hz", ""),
+    "vertical_hz": (0.0, 50.0, "Hz", ""),
     "max_gap_s": (0.0, 1.0, "s", ""),
     "statustext_burst": (1.0, 100.0, "messages", ""),
     "statustext_refill_s": (0.0, 3600.0, "s", ""),
@@ -99,6 +100,10 @@ class DaemonConfig:
     ack_timeout_s: float = 1.5
     #: ATTITUDE rate asked of PX4, (0, 1000] Hz (ArduPilot: the ESC rate, its clock source).
     attitude_hz: float = 50.0
+    #: Rate asked of the vertical-state messages that tell a flyaway warning
+    #: (:mod:`cbefore.flyaway_kind`: GLOBAL_POSITION_INT, ArduPilot's
+    #: NAV_CONTROLLER_OUTPUT), (0, 50] Hz.
+    vertical_hz: float = 10.0
     #: The monitor's gap limit (``StreamMonitor(max_gap_s=...)``), sender seconds, (0, 1].
     max_gap_s: float = 0.05
     #: STATUSTEXT token bucket size, 1..100 messages.

@@ -36,9 +36,16 @@ from cbefore.daemon.states import (
     named_values,
     state_code,
 )
-from cbefore.daemon.texts import no_esc_notice, rate_notice, refused_notice, state_message
+from cbefore.daemon.texts import (
+    flyaway_message,
+    no_esc_notice,
+    rate_notice,
+    refused_notice,
+    state_message,
+)
 from cbefore.daemon.vehicle import Vehicle, VehicleFinder
 from cbefore.events import StateEventBuilder
+from cbefore.flyaway_kind import VERTICAL_MESSAGES, KindRule, VerticalTracker
 from cbefore.sources.mavlink import EscAssembler
 
 __all__ = ["DaemonCore"]
@@ -56,6 +63,8 @@ _COUNTERS = (
     "acks",
     "link_losses",
     "repeats",
+    "vertical_messages",
+    "kind_changes",
 )
 _ESC_TYPES = frozenset(
     {"ESC_STATUS", "ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8", "ESC_TELEMETRY_9_TO_12"}
@@ -99,6 +108,10 @@ class DaemonCore:
         self._next_nv = now
         self._rate_reported = False
         self.counters: dict[str, int] = dict.fromkeys(_COUNTERS, 0)
+        # the kind of the shown warning (cbefore.flyaway_kind): None outside forecast/loc
+        self.kind_rule = KindRule(profile)
+        self.vertical = VerticalTracker()
+        self.kind: str | None = None
 
     # -------------------------------------------------------------------------- inputs
     def on_message(self, msg: Any, now: float) -> list[Action]:
@@ -134,6 +147,9 @@ class DaemonCore:
             out += self.announcer.route(self.protector.on_message(msg, mtype, now, t), now)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
+        elif mtype in VERTICAL_MESSAGES:
+            self.counters["vertical_messages"] += 1
+            self.vertical.on_message(msg, mtype, now)
         elif mtype == "HEARTBEAT":
             if int(msg.get_srcComponent()) == self.vehicle.compid:
                 self.vehicle.armed = bool(int(msg.base_mode) & mav.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -269,6 +285,8 @@ class DaemonCore:
         rates = dict.fromkeys(esc_ids, rate)
         att_hz = rate if v.kind == "ardupilot" else self.config.attitude_hz
         rates[mav.MAVLINK_MSG_ID_ATTITUDE] = att_hz
+        for mid in v.vertical_message_ids():  # the flyaway kind's vertical state
+            rates[mid] = self.config.vertical_hz
         cfg = self.config
         self.requester = StreamRequester(
             v,
@@ -333,6 +351,7 @@ class DaemonCore:
 
     def _update_state(self, now: float, out: list[Action]) -> None:
         self._show(self._derive(now), now, out, self.last_result)
+        self._announce_kind(now, out)
         self._announce_lasting(now, out)
         t = self.timer.now(now)
         if self.protector is not None and t is not None:
@@ -362,9 +381,13 @@ class DaemonCore:
         self.reason = reason
         self.counters["state_changes"] += 1
         dt = r.dt_loc_s if r is not None and state in ("forecast", "loc") else None
-        sev, text, key = state_message(
-            state, reason, dt, self.stream.limiting_rate_hz, self.stream.required_rate_hz
-        )
+        self.kind = self._warning_kind(r, now) if state in ("forecast", "loc") else None
+        if self.kind == "flyaway":
+            sev, text, key = flyaway_message(state, dt)
+        else:
+            sev, text, key = state_message(
+                state, reason, dt, self.stream.limiting_rate_hz, self.stream.required_rate_hz
+            )
         st = self.announcer.changed(reason, (sev, text, key), now)
         if st is not None:
             out.append(st)
@@ -384,14 +407,48 @@ class DaemonCore:
             severity=sev,
             alert=st,
         )
+        rec["kind"] = self.kind
         out.append(Event(rec))
         detail = f" ({reason})" if reason else ""
         out.append(Notice(f"state {prev} -> {state}{detail}: {text}"))
 
+    def _warning_kind(self, r: cbefore.StepResult | None, now: float) -> str:
+        """The kind of a warning shown at ``now`` with the monitor's step ``r``
+        (:mod:`cbefore.flyaway_kind`: its signals, the vehicle's vertical state)."""
+        vertical = self.vertical.state(now)
+        if r is None:
+            return self.kind_rule.kind([], [], vertical)
+        return self.kind_rule.kind(r.posterior, r.window_probability, vertical)
+
+    def _announce_kind(self, now: float, out: list[Action]) -> None:
+        """A warning that lasts and changes kind (the climb shows after the first warning):
+        its new text at once, and a ``kind`` event. Only ever loc -> flyaway or back."""
+        if self.state not in ("forecast", "loc") or self.kind is None:
+            return
+        kind = self._warning_kind(self.last_result, now)
+        if kind == self.kind:
+            return
+        self.kind = kind
+        self.counters["kind_changes"] += 1
+        r = self.last_result
+        dt = r.dt_loc_s if r is not None else None
+        if kind == "flyaway":
+            sev, text, key = flyaway_message(self.state, dt)
+        else:
+            sev, text, key = state_message(self.state, self.reason, dt)
+        st = self.announcer.submit(now, key, sev, text)
+        if st is not None:
+            out.append(st)
+        t = self.autopilot_clock.autopilot_time(r.t if r is not None else self.timer.now(now))
+        rec = {"event": "kind", "mono": now, "t": t, "state": self.state, "kind": kind}
+        rec.update(dt_loc=dt, alert=st.text if st is not None else None)
+        out.append(Event(rec))
+        out.append(Notice(f"warning kind {kind}: {text}"))
+
     def _announce_lasting(self, now: float, out: list[Action]) -> None:
         r = self.last_result
         dt = r.dt_loc_s if r is not None and self.state in ("forecast", "loc") else None
-        st, rec = self.announcer.lasting(self.state, self.reason, dt, now)
+        st, rec = self.announcer.lasting(self.state, self.reason, dt, now, self.kind)
         if st is not None:
             out.append(st)
         if rec is not None:

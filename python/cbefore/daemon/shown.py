@@ -33,7 +33,7 @@ from typing import Any
 from cbefore.daemon.actions import StatusText
 from cbefore.daemon.config import DaemonConfig
 from cbefore.daemon.limiter import StatusTextLimiter
-from cbefore.daemon.texts import repeat_message, state_message
+from cbefore.daemon.texts import flyaway_message, repeat_message, state_message
 
 __all__ = ["REPEATED", "Announcer", "FlatSignalHold", "Repeater", "notice_delay", "repeated"]
 
@@ -164,10 +164,16 @@ class Announcer:
         return self.submit(now, key, sev, text)
 
     def lasting(
-        self, state: str, reason: str | None, dt_loc_s: float | None, now: float
+        self,
+        state: str,
+        reason: str | None,
+        dt_loc_s: float | None,
+        now: float,
+        kind: str | None = None,
     ) -> tuple[StatusText | None, dict[str, Any] | None]:
         """A deferred notice now due, or the repeat of a lasting warning: (STATUSTEXT or None,
-        the ``repeat`` event record or None)."""
+        the ``repeat`` event record or None). ``kind`` is the warning's kind
+        (:mod:`cbefore.flyaway_kind`): a flyaway's repeat says FLYAWAY."""
         if self._notice_at is not None:
             still = reason != "flat_signal" or self.flat_hold.raw_flat
             if now < self._notice_at or not still:
@@ -180,9 +186,14 @@ class Announcer:
         if not self.repeater.due(state, reason, now):
             return None, None
         since = now - self.repeater.since
-        sev, text, key = repeat_message(state, since, dt_loc_s)
+        if kind == "flyaway" and state in REPEATED:
+            sev, text, key = flyaway_message(state, dt_loc_s, since if state == "loc" else None)
+        else:
+            sev, text, key = repeat_message(state, since, dt_loc_s)
         st = self.submit(now, f"{key}:repeat", sev, text)
         dt = dt_loc_s if dt_loc_s is not None and math.isfinite(dt_loc_s) else None
         rec = {"event": "repeat", "mono": now, "state": state, "reason": reason, "since_s": since}
         rec.update(dt_loc=dt, alert=st.text if st is not None else None)
+        if kind is not None:
+            rec["kind"] = kind
         return st, rec

@@ -13,6 +13,7 @@ from cbefore import mavlink_ids as mav
 
 __all__ = [
     "OSCILLATION_TEXT",
+    "flyaway_message",
     "no_esc_notice",
     "rate_notice",
     "refused_notice",
@@ -99,6 +100,19 @@ def state_message(
         return mav.MAV_SEVERITY_INFO, text, state
     texts = {"nominal": "cbefore: nominal", "waiting": "cbefore: waiting for autopilot"}
     return mav.MAV_SEVERITY_INFO, texts.get(state, f"cbefore: {state}"), state
+
+
+def flyaway_message(
+    state: str, dt_loc_s: float | None = None, since_s: float | None = None
+) -> tuple[int, str, str]:
+    """The STATUSTEXT of a warning (``forecast`` or ``loc``) whose kind is a flyaway
+    (:mod:`cbefore.flyaway_kind`): said instead of the LOC text, with the same severity;
+    ``since_s`` makes it the repeat of a lasting one."""
+    if state == "loc":
+        text = "cbefore: FLYAWAY now" if since_s is None else f"cbefore: FLYAWAY for {since_s:.0f}s"
+        return mav.MAV_SEVERITY_CRITICAL, text, "flyaway:loc"
+    dt = f"{dt_loc_s:.2f}s" if dt_loc_s is not None and math.isfinite(dt_loc_s) else "?"
+    return mav.MAV_SEVERITY_WARNING, f"cbefore: FLYAWAY, LOC in {dt}", "flyaway:forecast"
 
 
 def repeat_message(state: str, since_s: float, dt_loc_s: float | None) -> tuple[int, str, str]:

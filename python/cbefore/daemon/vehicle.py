@@ -49,6 +49,21 @@ class Vehicle:
             return tuple(first + k for k in range((n_motors + 3) // 4))
         return (mav.MAVLINK_MSG_ID_ESC_STATUS,)
 
+    def vertical_message_ids(self) -> tuple[int, ...]:
+        """Message ids of the vertical state (:mod:`cbefore.flyaway_kind`) to request:
+        GLOBAL_POSITION_INT from every autopilot, NAV_CONTROLLER_OUTPUT (the altitude error)
+        from ArduPilot, which sends it in every flight mode. Their ids come from the link's
+        dialect (the tlog readers do not decode them, so :mod:`cbefore.mavlink_ids` has not)."""
+        from cbefore.sources._dialect import load_link_dialect
+
+        link = load_link_dialect()
+        if self.kind == "ardupilot":
+            return (
+                int(link.MAVLINK_MSG_ID_GLOBAL_POSITION_INT),
+                int(link.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+            )
+        return (int(link.MAVLINK_MSG_ID_GLOBAL_POSITION_INT),)
+
 
 def classify_heartbeat(compid: int, mav_type: int, autopilot: int) -> str:
     """``vehicle`` for a multirotor autopilot's HEARTBEAT, ``not_multirotor`` for another

@@ -64,6 +64,10 @@ LINK_MESSAGES = (
     "PARAM_VALUE",
     "PARAM_SET",
     "PARAM_REQUEST_READ",
+    # the vertical state that tells a flyaway warning (cbefore.flyaway_kind)
+    "GLOBAL_POSITION_INT",
+    "NAV_CONTROLLER_OUTPUT",
+    "VFR_HUD",
 )
 
 #: The enums of the link dialect: those pymavlink's ``mavutil`` reads from its dialect
