@@ -237,7 +237,10 @@ def calibrate(
     The profile's provenance names every flight used, so an evaluation can check that none of
     its flights was seen in calibration. ``loc_times_s`` gives the LOC label of each ``loc``
     flight when the caller has them (e.g. from a data-set manifest); otherwise each flight's
-    sidecar or attitude is read (:func:`cbefore.labels.labels_for` under ``label_rule``).
+    sidecar or attitude is read (:func:`cbefore.labels.labels_for` under ``label_rule``), and a
+    ``loc`` flight without a LOC label but with a flyaway label (``flyaway_time_s``) uses that
+    one (provenance marks it "(flyaway label)"). A ``nominal`` flight with a flyaway label is
+    refused (LogReadError): its climb is not nominal flight.
     """
     if loc_times_s is not None and len(loc_times_s) != len(loc):
         raise ConfigError(f"{len(loc_times_s)} LOC times for {len(loc)} LOC flights")
@@ -284,6 +287,12 @@ def calibrate(
     skipped: list[str] = []
     for log in nominal:
         name_i = _flight_name(log)
+        if labels_for(log, label_rule).flyaway_time_s is not None:
+            raise LogReadError(
+                log.path,
+                "given as a nominal flight but has a flyaway label: a flyaway is no nominal "
+                "flight (give it as a LOC flight for a data-driven reference, or leave it out)",
+            )
         if progress:
             progress(f"nominal {name_i}")
         tr = ews_trace(log, shaped, method=method)
@@ -295,13 +304,20 @@ def calibrate(
     used_loc: list[str] = []
     for i, log in enumerate(loc):
         name_i = _flight_name(log)
-        t_loc = (
-            loc_times_s[i] if loc_times_s is not None else labels_for(log, label_rule).loc_time_s
-        )
+        if loc_times_s is not None:
+            t_loc = loc_times_s[i]
+        else:
+            # a flyaway flight (no LOC, a flyaway label) ends its critical transition at the
+            # flyaway label, as a LOC flight at its LOC label (issue 17)
+            lab = labels_for(log, label_rule)
+            t_loc = lab.loc_time_s if lab.loc_time_s is not None else lab.flyaway_time_s
+            if lab.loc_time_s is None and t_loc is not None:
+                name_i += " (flyaway label)"
         if t_loc is None:
             raise LogReadError(
                 log.path,
-                f"given as a LOC flight but has no LOC label (label rule {label_rule.text})",
+                f"given as a LOC flight but has no LOC or flyaway label (label rule "
+                f"{label_rule.text})",
             )
         if progress:
             progress(f"LOC {name_i}")

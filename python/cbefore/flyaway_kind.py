@@ -56,10 +56,13 @@ __all__ = [
     "VerticalState",
     "VerticalTrack",
     "VerticalTracker",
+    "first_warning_kind",
+    "log_vertical_track",
     "oscillation_mask",
     "tlog_vertical_track",
     "vertical_says_flyaway",
     "warning_kind",
+    "warning_kinds",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -171,6 +174,46 @@ class KindRule:
             )
             for i in range(len(t))
         ]
+
+
+def first_warning_kind(
+    res: Any, profile: Profile, t_warning: float, vertical: VerticalTrack | None = None
+) -> str:
+    """The kind of the warning that starts at ``t_warning`` in a run's columns ``res`` of
+    ``profile`` (its first row at or after that time)."""
+    t = np.asarray(res.t)
+    i = min(int(np.searchsorted(t, t_warning)), len(t) - 1)
+    v = None if vertical is None else vertical.at(float(t[i]))
+    post = np.asarray(res.posterior)[i].tolist()
+    wp = np.asarray(res.window_probability)[i].tolist()
+    return KindRule(profile).kind(post, wp, v)
+
+
+def warning_kinds(
+    res: Any, profile: Profile, vertical: VerticalTrack | None = None
+) -> list[str | None]:
+    """Per row of a run's columns ``res``: the kind of the warning it is in (rows with a
+    time to LOC, ``dt_loc_s`` finite), None outside warnings."""
+    rule = KindRule(profile)
+    dt = np.asarray(res.dt_loc_s)
+    t = np.asarray(res.t)
+    post = np.asarray(res.posterior)
+    wp = np.asarray(res.window_probability)
+    out: list[str | None] = [None] * len(t)
+    for i in np.flatnonzero(np.isfinite(dt)):
+        v = None if vertical is None else vertical.at(float(t[i]))
+        out[i] = rule.kind(post[i].tolist(), wp[i].tolist(), v)
+    return out
+
+
+def log_vertical_track(log: RotorSpeedLog) -> VerticalTrack | None:
+    """The vertical state recorded with ``log`` (:func:`tlog_vertical_track` of a tlog), None
+    for other formats (the simulator's CSV, Blackbox, ULog: read here from tlogs only) or a
+    tlog without position messages."""
+    if log.format != "tlog" or log.t_log_s is None:
+        return None
+    track = tlog_vertical_track(log.path, log)
+    return track if len(track.t_s) else None
 
 
 def _finite_mean(xs: list[float]) -> float | None:

@@ -23,6 +23,7 @@ from tqdm import tqdm
 from cbefore.errors import ConfigError
 from cbefore.evaluation import EvalConfig, evaluate, find_flights
 from cbefore.evaluation.baselines import ATTITUDE_LIMIT_DEG, ATTITUDE_TRIGGER_S
+from cbefore.evaluation.flyaway import kind_confusion
 from cbefore.evaluation.report import (
     flights_overview,
     table_markdown,
@@ -161,6 +162,11 @@ def run(args: argparse.Namespace) -> int:
         print("  no evaluation flight is named in a profile's provenance")
     print()
     print(table_text(summaries))
+    kinds = kind_confusion(ev.outcomes)
+    if kinds:
+        print()
+        for line in kinds:
+            print(line)
     if ev.notes:
         print()
         for n in ev.notes[:20]:

@@ -32,6 +32,7 @@ import cbefore
 from cbefore._core import REASON_NAMES, STATE_CODES, STATE_NAMES
 from cbefore.errors import InputError, TelemetryTooSlowError
 from cbefore.events import StateEventBuilder, json_line
+from cbefore.flyaway_kind import log_vertical_track, warning_kinds
 from cbefore.labels import EQ1, LABEL_RULE_HELP, LabelRule, loc_time_by_rule, parse_label_rule
 from cbefore.profiles import profile_from_args
 from cbefore.sources import RotorSpeedLog, read_log
@@ -142,14 +143,37 @@ def _changes(res: StreamResult) -> npt.NDArray[np.intp]:
 
 
 def _write_events(
-    out: IO[str], log: RotorSpeedLog, profile: cbefore.Profile, res: StreamResult
+    out: IO[str],
+    log: RotorSpeedLog,
+    profile: cbefore.Profile,
+    res: StreamResult,
+    kinds: list[str | None],
 ) -> None:
-    """One record per change of (state, reason)."""
+    """One record per change of (state, reason), each with the warning's ``kind``
+    (:mod:`cbefore.flyaway_kind`, null outside warnings), and a ``kind`` record where a
+    warning changes kind without a state change (as the daemon's event log)."""
     changes = _changes(res)
     build = StateEventBuilder(profile)
+    kind_changes = [
+        int(i)
+        for i in range(1, len(kinds))
+        if kinds[i] is not None and kinds[i - 1] is not None and kinds[i] != kinds[i - 1]
+    ]
+    changed = set(int(i) for i in changes)
+    for i in sorted(set(kind_changes) - changed):
+        changes = np.append(changes, i)
+    changes = np.sort(changes)
     for n, i in enumerate(changes):
+        if int(i) not in changed:
+            ti = float(res.t[i])
+            rec_k = {"event": "kind", "t": ti, "state": STATE_NAMES[int(res.state[i])]}
+            rec_k.update(kind=kinds[i], dt_loc=_finite_or_none(float(res.dt_loc_s[i])))
+            rec_k.update(log_index=log.index, t_log=log.to_log_time(ti))
+            out.write(json_line(rec_k))
+            continue
         ti = float(res.t[i])
-        prev = STATE_NAMES[int(res.state[changes[n - 1]])] if n else None
+        prev_rows = [j for j in changes[:n] if int(j) in changed]
+        prev = STATE_NAMES[int(res.state[prev_rows[-1]])] if prev_rows else None
         rec = build.record(
             t=ti,
             state=STATE_NAMES[int(res.state[i])],
@@ -160,7 +184,7 @@ def _write_events(
             posterior=res.posterior[i].tolist(),
             ews=res.ews[i].tolist(),
             health=None,
-            extra={"log_index": log.index, "t_log": log.to_log_time(ti)},
+            extra={"log_index": log.index, "t_log": log.to_log_time(ti), "kind": kinds[i]},
         )
         out.write(json_line(rec))
 
@@ -208,12 +232,15 @@ def replay_log(
             "dt_loc_s": _finite_or_none(float(dt_loc[i])),
         }
 
+    kinds = warning_kinds(res, profile, log_vertical_track(log))
     first_warning = at(int(episodes[0]) if episodes.size else None)
+    if first_warning is not None:
+        first_warning["kind"] = kinds[int(episodes[0])]
     lead = None
     if first_warning is not None and label is not None:
         lead = label - first_warning["t_s"]
     if events_out is not None:
-        _write_events(events_out, log, profile, res)
+        _write_events(events_out, log, profile, res, kinds)
     counts = np.bincount(state, minlength=len(STATE_NAMES))
     state_time = {STATE_NAMES[k]: float(counts[k]) / rate for k in range(len(STATE_NAMES))}
     degraded = state == STATE_CODES["degraded"]

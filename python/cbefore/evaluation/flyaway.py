@@ -11,6 +11,10 @@ set, e.g. 3 m above the hover or commanded altitude) has no LOC. Its outcome:
 
 Kept apart from Table 4 (:mod:`cbefore.evaluation.metrics`): the paper reports flyaways as
 "detected" counts; the lead says how much time a remedy (land, cut the gains) would have had.
+
+The **kind** of each monitor row's first warning (:mod:`cbefore.flyaway_kind`, what the daemon
+would say: FLYAWAY or LOC) is counted by :func:`kind_confusion` against the flight's category:
+how often a flyaway's warning says FLYAWAY, and a LOC flight's (or a false alarm's) does.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["flyaway_leads", "flyaway_outcome"]
+__all__ = ["flyaway_leads", "flyaway_outcome", "kind_confusion"]
 
 
 def flyaway_outcome(
@@ -41,6 +45,48 @@ class _Row(Protocol):
     def outcome(self) -> str: ...
     @property
     def lead_time_s(self) -> float | None: ...
+
+
+class _KindRow(Protocol):
+    @property
+    def method(self) -> str: ...
+    @property
+    def category(self) -> str: ...
+    @property
+    def outcome(self) -> str: ...
+    @property
+    def warning_kind(self) -> str | None: ...
+
+
+#: Outcomes whose first warning came before the event: its kind is the one that was said.
+_WARNED_IN_TIME = {"TP": "loc", "flyaway_detected": "flyaway", "SysID_FP": "nominal"}
+
+
+def kind_confusion(rows: Iterable[_KindRow]) -> list[str]:
+    """One line per method with a kind: of the flights whose first warning came before the
+    event (yaw-LOC TP, flyaway detected) or was a false alarm (SysID FP), how many said
+    FLYAWAY. A flyaway that said LOC, and a LOC that said FLYAWAY, are the misclassified."""
+    counts: dict[str, dict[str, list[int]]] = {}
+    for r in rows:
+        cat = _WARNED_IN_TIME.get(r.outcome)
+        if r.warning_kind is None or cat is None:
+            continue
+        c = counts.setdefault(r.method, {}).setdefault(cat, [0, 0])
+        c[0] += r.warning_kind == "flyaway"
+        c[1] += 1
+    out = []
+    for method, by in counts.items():
+        parts = [
+            f"{name} {by[cat][0]}/{by[cat][1]}"
+            for cat, name in (
+                ("flyaway", "flyaways warned in time"),
+                ("loc", "LOC warned in time"),
+                ("nominal", "false alarms"),
+            )
+            if cat in by
+        ]
+        out.append(f"warning kind [{method}]: said FLYAWAY on " + ", ".join(parts))
+    return out
 
 
 def flyaway_leads(rows: Iterable[_Row]) -> tuple[float | None, float | None]:

@@ -114,6 +114,9 @@ class FlightOutcome:
     reclassified_warnings: int = 0
     label_source: str = ""
     note: str = ""
+    #: Kind of the first warning (cbefore.flyaway_kind: ``flyaway`` / ``loc``); monitor rows
+    #: only, None without a warning.
+    warning_kind: str | None = None
 
     def row(self) -> dict[str, Any]:
         """CSV row (None -> empty)."""

@@ -39,6 +39,7 @@ from cbefore.evaluation.metrics import (
 )
 from cbefore.evaluation.oscillation import Advisories, advisories
 from cbefore.evaluation.scheduler import map_tasks
+from cbefore.flyaway_kind import VerticalTrack, first_warning_kind, log_vertical_track
 from cbefore.labels import EQ1, LabelRule
 from cbefore.stream import run_stream
 
@@ -149,6 +150,16 @@ def _outcome(
     )
 
 
+def _vertical_track(fl: LoadedFlight, notes: list[str]) -> VerticalTrack | None:
+    """The flight's vertical state for the warning kind (None: none recorded, noted when the
+    tlog could not be read for it)."""
+    try:
+        return log_vertical_track(fl.log)
+    except (OSError, ValueError) as e:
+        notes.append(f"{fl.name}: no vertical state for the warning kind: {e}")
+        return None
+
+
 def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
     """Evaluates every log of one flight file (never raises for a bad log: it is skipped)."""
     out = FileResult()
@@ -189,9 +200,11 @@ def evaluate_file(spec: FlightSpec, cfg: EvalConfig) -> FileResult:
                 out.notes.append(f"skipped {fl.name} for [{label}]: {e}")
                 out.outcomes.extend(_skip(fl, r, str(e)) for r in rows)
                 continue
-            out.outcomes.append(
-                _outcome(fl, rows[0], cascade_warnings(res), cfg, seed, advisories(res))
-            )
+            row = _outcome(fl, rows[0], cascade_warnings(res), cfg, seed, advisories(res))
+            if row.first_warning_s is not None:
+                track = _vertical_track(fl, out.notes)
+                row.warning_kind = first_warning_kind(res, prof, row.first_warning_s, track)
+            out.outcomes.append(row)
             if cfg.baselines:
                 out.outcomes.append(
                     _outcome(fl, rows[1], single_window_warnings(res, prof), cfg, seed)
