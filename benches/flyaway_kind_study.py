@@ -39,11 +39,12 @@ from cbefore.evaluation.dataset import FlightSpec, find_flights, load_flight_fil
 from cbefore.flyaway_kind import (
     KindRule,
     VerticalTrack,
+    recent_tilt,
     tlog_vertical_track,
     vertical_says_flyaway,
     warning_kind,
 )
-from cbefore.sim.flight import simulate
+from cbefore.sim.flight import Flight, simulate
 from cbefore.stream import run_stream
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,12 +73,15 @@ class Row:
     said_any: str | None = None  # "flyaway" if any warning row before the event says so
 
 
-def sample_track(t: np.ndarray, alt: np.ndarray, target: float) -> VerticalTrack:
-    """The altitude as a 10 Hz position message carries it."""
+def sample_track(f: Flight) -> VerticalTrack:
+    """The flight's altitude as a 10 Hz position message carries it, the tilt as the
+    ATTITUDE stream (every telemetry row)."""
+    t = f.t_s
     ts = np.arange(t[0], t[-1], 1.0 / POS_HZ)
-    a = np.interp(ts, t, alt)
+    a = np.interp(ts, t, f.altitude_m)
     climb = np.gradient(a, ts) if len(ts) > 1 else np.zeros_like(a)
-    return VerticalTrack(ts, a - target, climb)
+    tilt = recent_tilt(t, np.maximum(np.abs(f.roll_deg), np.abs(f.pitch_deg)), ts)
+    return VerticalTrack(ts, a - float(f.params["hover_alt_m"]), climb, tilt)
 
 
 def score_flight(name, kind, split, log, prof, event_s, onset, track):  # type: ignore[no-untyped-def]
@@ -119,7 +123,7 @@ def sim_rows(plat: str) -> list[Row]:
             ev = f.flyaway_time_s if scen == "flyaway" else f.loc_time_s
             if scen == "flyaway" and ev is None:
                 ev = f.loc_time_s  # crashed before climbing 3 m: the crash is its event
-            track = sample_track(f.t_s, f.altitude_m, float(f.params["hover_alt_m"]))
+            track = sample_track(f)
             kind = {"yaw-loc": "yaw-LOC"}.get(scen, scen)
             rows.append(score_flight(f"{plat}_{scen}_{s}", kind, split, f.to_log(), prof, ev,
                                      f.manoeuvre_start_s, track))  # fmt: skip

@@ -47,9 +47,11 @@ __all__ = [
     "FLYAWAY_ABOVE_TARGET_M",
     "FLYAWAY_CLIMB_MPS",
     "FLYAWAY_CLIMB_ONLY_MPS",
+    "FLYAWAY_MAX_TILT_DEG",
     "KINDS",
     "OSCILLATION_LAG_SAMPLES",
     "OSCILLATION_SHARE",
+    "UPRIGHT_S",
     "VERTICAL_MAX_AGE_S",
     "VERTICAL_MESSAGES",
     "KindRule",
@@ -59,6 +61,7 @@ __all__ = [
     "first_warning_kind",
     "log_vertical_track",
     "oscillation_mask",
+    "recent_tilt",
     "tlog_vertical_track",
     "vertical_says_flyaway",
     "warning_kind",
@@ -80,10 +83,15 @@ FLYAWAY_ABOVE_TARGET_M = 1.0
 FLYAWAY_CLIMB_MPS = 0.5
 #: Climb rate that alone (commanded altitude unknown) makes a flyaway, m/s.
 FLYAWAY_CLIMB_ONLY_MPS = 2.0
+#: A vehicle tilted this far within the last :data:`UPRIGHT_S` is not flying away, deg: a
+#: tumbling crash's bounces climb too (the SITL ff8 crash: +4 m/s, inverted, after impact).
+FLYAWAY_MAX_TILT_DEG = 60.0
+#: How long the vehicle must have stayed below :data:`FLYAWAY_MAX_TILT_DEG`, s.
+UPRIGHT_S = 1.0
 #: A vertical state older than this is unknown, s (position messages come at 2-10 Hz).
 VERTICAL_MAX_AGE_S = 1.0
-#: The MAVLink messages the vertical state comes from.
-VERTICAL_MESSAGES = ("GLOBAL_POSITION_INT", "NAV_CONTROLLER_OUTPUT", "VFR_HUD")
+#: The MAVLink messages the vertical state comes from (ATTITUDE: the tilt).
+VERTICAL_MESSAGES = ("GLOBAL_POSITION_INT", "NAV_CONTROLLER_OUTPUT", "VFR_HUD", "ATTITUDE")
 
 
 @dataclass(frozen=True)
@@ -92,12 +100,16 @@ class VerticalState:
 
     above_target_m: float | None
     climb_mps: float | None
+    #: Largest max(|roll|, |pitch|) over the last :data:`UPRIGHT_S`, deg (None: unknown).
+    recent_tilt_deg: float | None = None
 
 
 def vertical_says_flyaway(v: VerticalState | None) -> bool:
     """True when the vertical state ``v`` is a flyaway's (module doc; None: unknown)."""
     if v is None or v.climb_mps is None or not math.isfinite(v.climb_mps):
         return False
+    if v.recent_tilt_deg is not None and v.recent_tilt_deg >= FLYAWAY_MAX_TILT_DEG:
+        return False  # tumbling or bouncing after a crash: its climbs are no flyaway
     climb = float(v.climb_mps)
     if v.above_target_m is not None and math.isfinite(v.above_target_m):
         return v.above_target_m >= FLYAWAY_ABOVE_TARGET_M and climb >= FLYAWAY_CLIMB_MPS
@@ -229,6 +241,8 @@ class VerticalTracker:
         self.max_age_s = max_age_s
         self._above: tuple[float, float] | None = None  # (value, local time)
         self._climb: tuple[float, float] | None = None
+        self._tilted_at = -math.inf  # last local time tilted beyond FLYAWAY_MAX_TILT_DEG
+        self._attitude_at: float | None = None
         self.messages = 0
 
     def on_message(self, msg: Any, mtype: str, now: float) -> None:
@@ -240,6 +254,11 @@ class VerticalTracker:
             self._climb = (-float(msg.vz) / 100.0, now)
         elif mtype == "VFR_HUD":
             self._climb = (float(msg.climb), now)
+        elif mtype == "ATTITUDE":
+            self._attitude_at = now
+            tilt = math.degrees(max(abs(float(msg.roll)), abs(float(msg.pitch))))
+            if not tilt < FLYAWAY_MAX_TILT_DEG:  # NaN counts as tilted
+                self._tilted_at = now
 
     def _fresh(self, part: tuple[float, float] | None, now: float) -> float | None:
         if part is None or now - part[1] > self.max_age_s or not math.isfinite(part[0]):
@@ -251,7 +270,10 @@ class VerticalTracker:
         above, climb = self._fresh(self._above, now), self._fresh(self._climb, now)
         if above is None and climb is None:
             return None
-        return VerticalState(above, climb)
+        tilt = None
+        if self._attitude_at is not None and now - self._attitude_at <= self.max_age_s:
+            tilt = FLYAWAY_MAX_TILT_DEG if now - self._tilted_at <= UPRIGHT_S else 0.0
+        return VerticalState(above, climb, tilt)
 
 
 @dataclass(frozen=True)
@@ -261,6 +283,7 @@ class VerticalTrack:
     t_s: FloatArray
     above_target_m: FloatArray  # NaN where unknown
     climb_mps: FloatArray
+    recent_tilt_deg: FloatArray | None = None  # NaN where unknown; None: no attitude
 
     def at(self, t: float) -> VerticalState | None:
         """The state of the last message at or before ``t`` not older than
@@ -268,7 +291,22 @@ class VerticalTrack:
         i = int(np.searchsorted(self.t_s, t, side="right")) - 1
         if i < 0 or t - float(self.t_s[i]) > VERTICAL_MAX_AGE_S:
             return None
-        return VerticalState(float(self.above_target_m[i]), float(self.climb_mps[i]))
+        tilt = None if self.recent_tilt_deg is None else float(self.recent_tilt_deg[i])
+        if tilt is not None and not math.isfinite(tilt):
+            tilt = None
+        return VerticalState(float(self.above_target_m[i]), float(self.climb_mps[i]), tilt)
+
+
+def recent_tilt(t_att: FloatArray, tilt_deg: FloatArray, at: FloatArray) -> FloatArray:
+    """Largest ``tilt_deg`` (samples at ``t_att``) in ``(t - UPRIGHT_S, t]`` for each ``t`` of
+    ``at``; NaN where no attitude sample falls in it."""
+    hi = np.searchsorted(t_att, at, side="right")
+    lo = np.searchsorted(t_att, at - UPRIGHT_S, side="right")
+    out = np.full(len(at), np.nan)
+    for k, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        if b > a:
+            out[k] = float(np.max(tilt_deg[a:b]))
+    return out
 
 
 def tlog_vertical_track(
@@ -320,6 +358,10 @@ def tlog_vertical_track(
         above = np.asarray(rel) - float(commanded_alt_m)
     else:
         above = np.full(len(t_s), np.nan)
+    tilt = None
+    if log.attitude is not None:
+        t_att, roll, pitch = log.attitude
+        tilt = recent_tilt(t_att, np.maximum(np.abs(roll), np.abs(pitch)), t_s)
     return VerticalTrack(
-        t_s, np.asarray(above, dtype=np.float64), np.asarray(climb, dtype=np.float64)
+        t_s, np.asarray(above, dtype=np.float64), np.asarray(climb, dtype=np.float64), tilt
     )

@@ -145,11 +145,12 @@ class DaemonCore:
         if self.protector is not None and mtype in ("PARAM_VALUE", "COMMAND_ACK"):
             t = self.timer.now(now)
             out += self.announcer.route(self.protector.on_message(msg, mtype, now, t), now)
+        if mtype in VERTICAL_MESSAGES:  # the flyaway kind's vertical state (ATTITUDE: tilt)
+            self.vertical.on_message(msg, mtype, now)
         if mtype in _ESC_TYPES or mtype == "ATTITUDE":
             self._on_rotor_speed_source(msg, mtype, now, out)
         elif mtype in VERTICAL_MESSAGES:
             self.counters["vertical_messages"] += 1
-            self.vertical.on_message(msg, mtype, now)
         elif mtype == "HEARTBEAT":
             if int(msg.get_srcComponent()) == self.vehicle.compid:
                 self.vehicle.armed = bool(int(msg.base_mode) & mav.MAV_MODE_FLAG_SAFETY_ARMED)
