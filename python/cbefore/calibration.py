@@ -316,8 +316,8 @@ def calibrate(
         if t_loc is None:
             raise LogReadError(
                 log.path,
-                f"given as a LOC flight but has no LOC or flyaway label (label rule "
-                f"{label_rule.text})",
+                f"given as a LOC flight but has no LOC label (label rule {label_rule.text}) "
+                "and no flyaway label",
             )
         if progress:
             progress(f"LOC {name_i}")
