@@ -82,6 +82,10 @@ def test_vertical_rule_table() -> None:
         (VerticalState(10.0, -1.0), "loc"),
         (VerticalState(None, c1), "flyaway"),  # no commanded altitude: the climb alone
         (VerticalState(float("nan"), c1 - 0.01), "loc"),
+        (VerticalState(0.0, c1), "flyaway"),  # an altitude error of 0 does not veto a climb
+        (VerticalState(0.0, c1 - 0.01), "loc"),
+        (VerticalState(a, c1, 59.0), "flyaway"),
+        (VerticalState(a, c1, 60.0), "loc"),  # tilted within the last second: a crash
         (VerticalState(a, None), "loc"),
         (VerticalState(a, float("nan")), "loc"),
     ]

@@ -16,9 +16,14 @@ second question, answered here once for replay, evaluate and the daemon alike (m
   messages, which the core never sees): at least :data:`FLYAWAY_ABOVE_TARGET_M` above the
   commanded altitude (ArduPilot ``NAV_CONTROLLER_OUTPUT.alt_error`` is commanded minus
   current) while climbing at least :data:`FLYAWAY_CLIMB_MPS` (``-GLOBAL_POSITION_INT.vz`` or
-  ``VFR_HUD.climb``), or, with no commanded altitude known, climbing at least
-  :data:`FLYAWAY_CLIMB_ONLY_MPS`. These are the autopilot's *estimates*: under vibration its
-  EKF can believe it is below the commanded altitude while it climbs (measured on SITL).
+  ``VFR_HUD.climb``), or climbing at least :data:`FLYAWAY_CLIMB_ONLY_MPS` whatever the
+  altitude error says: on the live ArduCopter SITL flyaway ``alt_error`` stayed within 0.8 m
+  while the EKF altitude rose 3.6 m above the commanded one (the position controller's target
+  follows the vehicle), so it cannot veto a climb. These are the autopilot's *estimates*:
+  under vibration its EKF can even believe it is below the commanded altitude while it climbs
+  (measured on the recorded SITL flights). Neither counts while the vehicle was tilted
+  beyond :data:`FLYAWAY_MAX_TILT_DEG` within the last :data:`UPRIGHT_S` (ATTITUDE): a crash's
+  bounces climb too.
 
 Anything else, or nothing known, is ``loc``: the rule only adds the word flyaway to a
 warning, it never raises or hides one. :class:`VerticalTracker` holds the daemon's latest
@@ -81,7 +86,7 @@ OSCILLATION_SHARE = 0.5
 FLYAWAY_ABOVE_TARGET_M = 1.0
 #: Climb rate that, with the vehicle above the commanded altitude, makes a flyaway, m/s.
 FLYAWAY_CLIMB_MPS = 0.5
-#: Climb rate that alone (commanded altitude unknown) makes a flyaway, m/s.
+#: Climb rate that alone makes a flyaway, m/s.
 FLYAWAY_CLIMB_ONLY_MPS = 2.0
 #: A vehicle tilted this far within the last :data:`UPRIGHT_S` is not flying away, deg: a
 #: tumbling crash's bounces climb too (the SITL ff8 crash: +4 m/s, inverted, after impact).
@@ -111,9 +116,15 @@ def vertical_says_flyaway(v: VerticalState | None) -> bool:
     if v.recent_tilt_deg is not None and v.recent_tilt_deg >= FLYAWAY_MAX_TILT_DEG:
         return False  # tumbling or bouncing after a crash: its climbs are no flyaway
     climb = float(v.climb_mps)
-    if v.above_target_m is not None and math.isfinite(v.above_target_m):
-        return v.above_target_m >= FLYAWAY_ABOVE_TARGET_M and climb >= FLYAWAY_CLIMB_MPS
-    return climb >= FLYAWAY_CLIMB_ONLY_MPS
+    if climb >= FLYAWAY_CLIMB_ONLY_MPS:
+        return True
+    above = v.above_target_m
+    return (
+        above is not None
+        and math.isfinite(above)
+        and above >= FLYAWAY_ABOVE_TARGET_M
+        and climb >= FLYAWAY_CLIMB_MPS
+    )
 
 
 def warning_kind(oscillation_share: float | None, vertical: VerticalState | None) -> str:

@@ -1,0 +1,118 @@
+"""A live vibration flyaway of the real ArduCopter SITL, and the daemon's FLYAWAY warning
+(issue 17).
+
+SITL hovers in GUIDED at 15 m; then the ``vibxyz-clip`` recipe of benches/sitl_flyaway
+(accelerometer vibration of 200 m/s/s at 170-190 Hz on both IMUs, ``INS_ACCEL_FILTER`` 20 Hz)
+makes it climb away, as it did in both recorded seeds (docs/results/sitl_flyaway.md). The
+references are SITL's own true altitude (SIM_STATE: the climb past commanded + 3 m, the data
+set's label rule) and the daemon's STATUSTEXT as ArduPilot forwards it to the ground station.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from support import sitl
+from support.harness import Daemon, read_event_log
+
+SPEEDUP = 2.0
+ALT = 15.0
+LABEL_ABOVE_M = 3.0
+MSG_SIM_STATE = 108
+PRE = {"INS_ACCEL_FILTER": 20.0}
+ONSET = {
+    "SIM_VIB_FREQ_X": 170.0,
+    "SIM_VIB_FREQ_Y": 180.0,
+    "SIM_VIB_FREQ_Z": 190.0,
+    "SIM_ACC1_RND": 200.0,
+    "SIM_ACC2_RND": 200.0,
+}
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not sitl.ardupilot_binary().is_file(), reason=f"no ArduCopter SITL at {sitl.SITL_DIR}"
+    ),
+]
+
+
+def test_live_vibration_flyaway_is_announced_as_flyaway(tmp_path: Path) -> None:
+    profile = sitl.ardupilot_profile(tmp_path / "sitl_quadplus.json")
+    with sitl.ardupilot(tmp_path / "flyaway", speedup=SPEEDUP) as s:
+        g = s.gcs
+        true_alt: list[tuple[float | None, float]] = []
+        seen: list[tuple[float | None, str, float, float]] = []  # what the daemon can see
+
+        def on_message(m: Any) -> None:
+            if m.get_srcComponent() != 1:
+                return
+            if m.get_type() == "SIM_STATE":
+                true_alt.append((g.tb, float(m.alt)))
+            elif m.get_type() == "GLOBAL_POSITION_INT":
+                seen.append((g.tb, "pos", m.relative_alt / 1000.0, -m.vz / 100.0))
+            elif m.get_type() == "NAV_CONTROLLER_OUTPUT":
+                seen.append((g.tb, "nav", -float(m.alt_error), 0.0))
+
+        g.on_message = on_message
+        g.set_message_interval(MSG_SIM_STATE, 10)
+        g.set_message_interval(62, 10)  # NAV_CONTROLLER_OUTPUT, as the daemon asks for it
+        for k, v in PRE.items():
+            g.set_param(k, v)
+        d = Daemon(tmp_path, s.daemon_url, "--profile", str(profile))
+        d.wait_ready(30.0)
+        try:
+            g.wait(lambda: bool(true_alt), 30.0, "SIM_STATE")
+            home = true_alt[-1][1]  # on the ground, before arming
+            sitl.ardupilot_takeoff(g, ALT)
+            g.fly_for(6.0)
+            onset = g.tb
+            assert onset is not None
+            for k, v in ONSET.items():
+                g.set_param(k, v)
+
+            def label_t() -> float | None:
+                for tb, a in true_alt:
+                    if tb is not None and tb >= onset and a - home > ALT + LABEL_ABOVE_M:
+                        return tb
+                return None
+
+            def flyaway_said() -> list[tuple[float | None, int, str]]:
+                return [x for x in g.forwarded_texts if x[2].startswith("cbefore: FLYAWAY")]
+
+            # until the label (and the warning) or 20 s; short: SITL's physics can abort with a
+            # floating point exception once the copter has climbed far
+            g.fly_for(20.0, lambda: label_t() is not None)
+            g.fly_for(3.0, lambda: bool(flyaway_said()))
+            g.disarm()
+            g.fly_for(1.0)
+        finally:
+            code = d.stop(signal.SIGTERM)
+        events = read_event_log(d)
+    assert code == 0, d.stderr()[-2000:]
+    label = label_t()
+    if label is None:
+        pytest.fail(f"SITL did not climb away under {ONSET} (max true altitude above home "
+                    f"{max(a for _, a in true_alt) - home:.1f} m): the recipe's premise failed")  # fmt: skip
+    said = flyaway_said()
+    texts = [t for _, _, t in g.forwarded_texts if "cbefore" in t]
+    warn = [(e["t"], e["state"], e.get("kind")) for e in events
+            if e.get("event") in ("state", "kind") and e.get("state") in ("forecast", "loc")]  # fmt: skip
+    near = [x for x in seen if x[0] is not None and onset <= x[0] <= label + 1.0]
+    record = {"onset": onset, "label": label, "texts": texts, "warnings": warn, "seen": near,
+              "true_above_home": [(t, a - home) for t, a in true_alt if t and t >= onset]}  # fmt: skip
+    (tmp_path / "flyaway_seen.json").write_text(json.dumps(record, indent=1))
+    assert said, f"no FLYAWAY text; what the daemon could see: {tmp_path / 'flyaway_seen.json'}"
+    assert all(len(t) <= 50 for _, _, t in said)
+    kinds = [e for e in events if e.get("kind") == "flyaway"]
+    assert kinds and kinds[0]["event"] in ("state", "kind", "repeat"), kinds[:2]
+    counters = events[-1]["counters"]
+    assert counters["vertical_messages"] > 0, counters  # GLOBAL_POSITION_INT / NAV_CONTROLLER
+    # timing, stated by the test's output (the forwarded text's stamp is late by up to one
+    # ATTITUDE period): lead of the first FLYAWAY text before the true-altitude label
+    first = said[0][0]
+    print(f"onset {onset:.2f}, label {label:.2f}, first FLYAWAY heard {first}, texts {texts[:6]}")
