@@ -8,12 +8,13 @@ references are SITL's own true altitude (SIM_STATE: the climb past commanded + 3
 set's label rule) and the daemon's STATUSTEXT as ArduPilot forwards it to the ground station.
 
 The test fails when the daemon warned while the autopilot reported a climb the kind rule
-calls a flyaway's and the ground station heard no FLYAWAY text. Two outcomes of the real
-physics are expected failures, stated (measured here: each in about one run of four): the
-monitor does not warn after the onset at all (a detection miss, as 2 of 5 recorded vibration
-flyaways), or its warning comes before the climb shows (the EKF estimate lags or is
-corrupted), so it says LOC: the kind's miss of docs/results/flyaway_kind.md. At ``--speedup``
-2 SITL aborted with a floating point exception in 2 of 3 runs, hence 1, the recorder's.
+calls a flyaway's and the ground station heard no FLYAWAY text. Outcomes of the real physics
+are expected failures, stated (measured, 9 runs at speedup 2: FLYAWAY heard 2, no warning
+after the onset 2, a warning while the EKF showed no climb 1, SITL aborted with a floating
+point exception 4; at speedup 1, 4 runs, no abort but no FLYAWAY either): the monitor does not
+warn after the onset (a detection miss, as 2 of 5 recorded vibration flyaways), its warning
+comes while the EKF estimate shows no climb (said LOC: the kind's miss of
+docs/results/flyaway_kind.md), or SITL aborts.
 """
 
 from __future__ import annotations
@@ -139,7 +140,7 @@ def test_live_vibration_flyaway_is_announced_as_flyaway(tmp_path: Path) -> None:
     if start is not None:
         spells.append((start, float("inf")))
     climbing = [x for x in seen if x[1] == "pos" and x[3] >= FLYAWAY_CLIMB_ONLY_MPS and x[0]
-                and any(a <= x[0] <= b for a, b in spells)]  # fmt: skip
+                and x[0] >= onset and any(a <= x[0] <= b for a, b in spells)]  # fmt: skip
     if not said and not climbing:
         pytest.xfail(f"the daemon's warnings {spells} came while the autopilot reported no climb "
                      f">= {FLYAWAY_CLIMB_ONLY_MPS} m/s: said LOC (a kind miss, as in "

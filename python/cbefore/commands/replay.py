@@ -315,6 +315,8 @@ def format_summary(path: str, profile: cbefore.Profile, logs: Iterable[dict[str,
         if fw is not None:
             dt = fw["dt_loc_s"]
             w += f" [{fw['state']}, dt_LOC {dt:.2f} s]" if dt is not None else f" [{fw['state']}]"
+            if fw.get("kind") == "flyaway":  # cbefore.flyaway_kind, as the daemon would say it
+                w += " FLYAWAY"
         n = s["warnings"]
         out.append(f"  first warning:  {w}   ({n} warning episode{'s' if n != 1 else ''})")
         out.append(f"  first LOC now:  {_fmt_t(s['first_loc_now'], tl)}")
