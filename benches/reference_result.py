@@ -246,6 +246,12 @@ OTHER_PAGES: tuple[tuple[str, str, str], ...] = (
         "python benches/sitl_flyaway.py",
     ),
     (
+        "flyaway_kind.md",
+        "the kind of a warning, FLYAWAY or LOC (cbefore.flyaway_kind): confusion counts on the "
+        "simulated flyaways and yaw-LOC flights and the SITL vibration set, misses included",
+        "python benches/flyaway_kind_study.py",
+    ),
+    (
         "sitl_live.md",
         "the real daemon against ArduCopter and PX4 SITL: lead per crash recipe, false gaps",
         "python benches/sitl_live.py --runs 3 --px4-runs 3",
