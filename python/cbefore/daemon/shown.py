@@ -186,7 +186,7 @@ class Announcer:
         if not self.repeater.due(state, reason, now):
             return None, None
         since = now - self.repeater.since
-        if kind == "flyaway" and state in REPEATED:
+        if kind == "flyaway" and state in ("forecast", "loc"):
             sev, text, key = flyaway_message(state, dt_loc_s, since if state == "loc" else None)
         else:
             sev, text, key = repeat_message(state, since, dt_loc_s)
