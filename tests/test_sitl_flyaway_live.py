@@ -9,7 +9,7 @@ set's label rule) and the daemon's STATUSTEXT as ArduPilot forwards it to the gr
 
 The test fails when the daemon warned while the autopilot reported a climb the kind rule
 calls a flyaway's and the ground station heard no FLYAWAY text. Outcomes of the real physics
-are expected failures, stated (measured, 9 runs at speedup 2: FLYAWAY heard 2, no warning
+are expected failures, stated (measured, 10 runs at speedup 2: FLYAWAY heard 3, no warning
 after the onset 2, a warning while the EKF showed no climb 1, SITL aborted with a floating
 point exception 4; at speedup 1, 4 runs, no abort but no FLYAWAY either): the monitor does not
 warn after the onset (a detection miss, as 2 of 5 recorded vibration flyaways), its warning
