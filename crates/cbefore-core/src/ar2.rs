@@ -289,6 +289,33 @@ impl Ar2Output {
         }
     }
 
+    /// Damping ratio `zeta` of the complex root pair read as a sampled continuous mode: the
+    /// root `z = r e^(i theta)` per lag (`theta = acos(a1 / (2 r))`, the angle per `L`
+    /// samples) is `exp(s tau)` with `s tau = ln r + i theta`, so
+    /// `zeta = -ln r / sqrt(ln^2 r + theta^2)`, independent of the lag and of the mode's
+    /// frequency (the modulus `r = exp(-zeta w_n tau)` is not: a slow, well-damped mode sits
+    /// near the unit circle at a short lag). Negative for a growing mode (`r > 1`); NaN
+    /// unless the roots are a complex pair (`Oscillatory`, or `LowAmplitude` with one).
+    pub fn damping_ratio(&self) -> f64 {
+        if !(self.modulus > 0.0 && self.frequency.is_finite()) {
+            return f64::NAN;
+        }
+        let ln_r = libm::log(self.modulus);
+        let theta = libm::acos((self.a1 / (2.0 * self.modulus)).clamp(-1.0, 1.0));
+        -ln_r / libm::sqrt(ln_r * ln_r + theta * theta)
+    }
+
+    /// The damping indicator `E = 1 - zeta` ([`Ar2Output::damping_ratio`]) clamped to
+    /// [0, 1] when `Oscillatory` (1: an undamped or growing mode, LOC; 0: critically damped
+    /// or more); the same 0 and NaN cases as [`Ar2Output::indicator`].
+    pub fn damping_indicator(&self) -> f64 {
+        match self.status {
+            Ar2Status::Oscillatory => (1.0 - self.damping_ratio()).clamp(0.0, 1.0),
+            Ar2Status::RealRoots | Ar2Status::LowAmplitude | Ar2Status::Flat => 0.0,
+            Ar2Status::WarmingUp | Ar2Status::NotFinite => f64::NAN,
+        }
+    }
+
     /// [`Ar2Output::frequency`] in Hz at `rate_hz` samples per second.
     pub fn frequency_hz(&self, rate_hz: f64) -> f64 {
         self.frequency * rate_hz
@@ -683,6 +710,53 @@ mod tests {
             assert!((out.indicator() - want.min(1.0)).abs() < 1e-9);
             assert!(out.indicator() <= 1.0);
         }
+    }
+
+    #[test]
+    fn damping_ratio_is_the_continuous_modes_at_any_lag_and_frequency() {
+        // x(t) = exp(-zeta w_n t) cos(w_d t), w_d = w_n sqrt(1 - zeta^2), sampled at 500 Hz:
+        // the fit's damping ratio is zeta whatever the lag and the frequency, while the
+        // modulus exp(-zeta w_n L / 500) moves with both (a slow mode sits near 1).
+        let rate = 500.0;
+        for (zeta, f_hz, lag) in [
+            (0.05, 6.0, 5),
+            (0.05, 6.0, 1),
+            (0.05, 1.5, 5),
+            (0.6, 2.0, 5),
+            (0.3, 9.0, 3),
+            (-0.02, 5.0, 5),
+        ] {
+            let wn = 2.0 * PI * f_hz;
+            let wd = wn * libm::sqrt(1.0 - zeta * zeta);
+            let xs: Vec<f64> = (0..900)
+                .map(|t| {
+                    let s = t as f64 / rate;
+                    libm::exp(-zeta * wn * s) * libm::cos(wd * s)
+                })
+                .collect();
+            let out = run(config(600, lag, Ar2Trend::Constant), &xs);
+            assert_eq!(out.status, Ar2Status::Oscillatory, "{zeta} {f_hz} {lag}");
+            assert!((out.damping_ratio() - zeta).abs() < 1e-6, "{zeta}: {out:?}");
+            let want = (1.0 - zeta).clamp(0.0, 1.0);
+            assert!((out.damping_indicator() - want).abs() < 1e-6);
+        }
+        // The slow, well-damped mode of a manoeuvre against the light damping of LOC: by the
+        // modulus the slow mode is the more LOC-like, by the damping ratio it is not.
+        let fit = |zeta: f64, f_hz: f64| {
+            let wn = 2.0 * PI * f_hz;
+            let wd = wn * libm::sqrt(1.0 - zeta * zeta);
+            let xs: Vec<f64> = (0..900)
+                .map(|t| libm::exp(-zeta * wn * t as f64 / rate) * libm::cos(wd * t as f64 / rate))
+                .collect();
+            run(config(600, 5, Ar2Trend::Constant), &xs)
+        };
+        let (slow, loc) = (fit(0.5, 1.0), fit(0.09, 6.5));
+        assert!(slow.modulus > loc.modulus);
+        assert!(slow.damping_indicator() < 0.6 && loc.damping_indicator() > 0.9);
+        // No complex pair (a flat window): NaN ratio, the modulus indicator's 0.
+        let flat = run(config(300, 1, Ar2Trend::Constant), &[1.0; 10].repeat(40));
+        assert!(flat.damping_ratio().is_nan());
+        assert_eq!(flat.damping_indicator(), flat.indicator());
     }
 
     #[test]

@@ -71,18 +71,21 @@ pub enum IndicatorKind {
     Ac1,
     /// AR(2) root modulus.
     Ar2Modulus,
+    /// AR(2) damping `1 - zeta` of the root pair.
+    Ar2Damping,
 }
 
 impl IndicatorKind {
-    /// Parses `ac1`, or `ar2` / `ar2_modulus`.
+    /// Parses `ac1`, `ar2` / `ar2_modulus`, or `ar2d` / `ar2_damping`.
     pub fn from_name(name: &str) -> Result<Self> {
         match name {
             "ac1" => Ok(Self::Ac1),
             "ar2" | "ar2_modulus" => Ok(Self::Ar2Modulus),
+            "ar2d" | "ar2_damping" => Ok(Self::Ar2Damping),
             _ => Err(Error::UnknownName {
                 kind: "indicator",
                 name: name.to_string(),
-                known: "ac1, ar2 (= ar2_modulus)".to_string(),
+                known: "ac1, ar2 (= ar2_modulus), ar2d (= ar2_damping)".to_string(),
             }),
         }
     }
@@ -196,7 +199,7 @@ impl ConfigOverrides {
             config.signals = axes.iter().map(|&a| signal_spec(a, &template)).collect();
         }
         let kind = self.indicator.unwrap_or(IndicatorKind::Ac1);
-        if kind == IndicatorKind::Ar2Modulus {
+        if kind != IndicatorKind::Ac1 {
             if let Some(w) = self.ac1_window {
                 return Err(invalid("ac1_window", w, "only with the ac1 indicator"));
             }
@@ -208,15 +211,20 @@ impl ConfigOverrides {
             ));
         }
         let ar2 = match kind {
-            IndicatorKind::Ar2Modulus => Some(self.ar2.config(config.sample_rate_hz)?),
+            IndicatorKind::Ar2Modulus => Some(Indicator::Ar2Modulus(
+                self.ar2.config(config.sample_rate_hz)?,
+            )),
+            IndicatorKind::Ar2Damping => Some(Indicator::Ar2Damping(
+                self.ar2.config(config.sample_rate_hz)?,
+            )),
             IndicatorKind::Ac1 => None,
         };
         for s in config.signals.iter_mut() {
             if let Some(w) = self.detrend_window {
                 s.detrend_window = w;
             }
-            if let Some(c) = ar2 {
-                s.indicator = Indicator::Ar2Modulus(c);
+            if let Some(ind) = ar2 {
+                s.indicator = ind;
             }
             if let (Some(w), Indicator::Ac1 { window }) = (self.ac1_window, &mut s.indicator) {
                 *window = w;

@@ -1,7 +1,8 @@
 //! The early-warning indicator `E_k` of one signal, chosen per signal in the profile: the
-//! paper's lag-1 autocorrelation ([`crate::ac1`]) or the modulus of an AR(2) fit's complex root
-//! pair ([`crate::ar2`]). Both map a detrended rotor-speed difference to a number in [-1, 1]
-//! (AC1) or [0, 1] (AR(2) modulus) per sample, O(1) and allocation-free, so the Bayesian
+//! paper's lag-1 autocorrelation ([`crate::ac1`]), the modulus of an AR(2) fit's complex root
+//! pair ([`crate::ar2`]) or that pair's damping `1 - zeta`. Each maps a detrended rotor-speed
+//! difference to a number in [-1, 1] (AC1) or [0, 1] (AR(2)) per sample, O(1) and
+//! allocation-free, so the Bayesian
 //! detectors and the cascade run on either unchanged; only the assumed LOC reference differs
 //! ([`Indicator::assumed_loc_range`], derivation in docs/algorithm.md section 13).
 
@@ -13,7 +14,7 @@ use crate::config::MAX_WINDOW;
 use crate::error::{invalid, Error, Result};
 
 /// Names of the indicator kinds, as in profiles (`"kind"`) and on the command line.
-pub const INDICATOR_KINDS: [&str; 2] = ["ac1", "ar2_modulus"];
+pub const INDICATOR_KINDS: [&str; 3] = ["ac1", "ar2_modulus", "ar2_damping"];
 
 /// Damping ratio below which an oscillatory mode counts as at LOC for the assumed AR(2)
 /// LOC reference (docs/algorithm.md section 13).
@@ -33,6 +34,11 @@ pub enum Indicator {
     },
     /// Modulus of the complex root pair of an AR(2) fit at lags `(L, 2L)` ([`Ar2Config`]).
     Ar2Modulus(Ar2Config),
+    /// `1 - zeta`, the damping ratio of the same fit's complex root pair
+    /// ([`crate::Ar2Output::damping_indicator`]): the modulus made independent of the mode's
+    /// frequency and of the lag (issue 12: big tilt steps ring at 1-3 Hz, whose well-damped
+    /// root sits as near the unit circle at a 10 ms lag as the 5-6 Hz LOC oscillation's).
+    Ar2Damping(Ar2Config),
 }
 
 impl Indicator {
@@ -41,6 +47,7 @@ impl Indicator {
         match self {
             Indicator::Ac1 { .. } => INDICATOR_KINDS[0],
             Indicator::Ar2Modulus(_) => INDICATOR_KINDS[1],
+            Indicator::Ar2Damping(_) => INDICATOR_KINDS[2],
         }
     }
 
@@ -48,17 +55,27 @@ impl Indicator {
     pub fn window(&self) -> usize {
         match self {
             Indicator::Ac1 { window } => *window,
-            Indicator::Ar2Modulus(c) => c.window,
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => c.window,
         }
     }
 
-    /// Label part: `ac50` (the paper's form, as in version-1 profiles) or `ar625l5`, with `n`
-    /// appended for no intercept and `f<fraction>` for an amplitude floor.
+    /// The AR(2) configuration of either AR(2) kind.
+    pub fn ar2(&self) -> Option<&Ar2Config> {
+        match self {
+            Indicator::Ac1 { .. } => None,
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => Some(c),
+        }
+    }
+
+    /// Label part: `ac50` (the paper's form, as in version-1 profiles), `ar625l5` (modulus)
+    /// or `ad625l5` (damping), with `n` appended for no intercept and `f<fraction>` for an
+    /// amplitude floor.
     pub fn label(&self) -> alloc::string::String {
         match self {
             Indicator::Ac1 { window } => alloc::format!("ac{window}"),
-            Indicator::Ar2Modulus(c) => {
-                let mut s = alloc::format!("ar{}l{}", c.window, c.lag);
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => {
+                let tag = if self.kind() == INDICATOR_KINDS[2] { "ad" } else { "ar" };
+                let mut s = alloc::format!("{tag}{}l{}", c.window, c.lag);
                 if c.trend == Ar2Trend::None {
                     s.push('n');
                 }
@@ -83,7 +100,7 @@ impl Indicator {
                 }
                 Ok(())
             }
-            Indicator::Ar2Modulus(c) => c.validate().map_err(|e| match e {
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => c.validate().map_err(|e| match e {
                 Error::InvalidConfig {
                     field: f,
                     value,
@@ -107,10 +124,14 @@ impl Indicator {
             Indicator::Ac1 { window } => Indicator::Ac1 {
                 window: sc(*window, 3),
             },
-            Indicator::Ar2Modulus(c) => {
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => {
                 let lag = sc(c.lag, 1);
                 let window = sc(c.window, 2 * lag + c.trend.parameters() + 2);
-                Indicator::Ar2Modulus(Ar2Config { window, lag, ..*c })
+                let c = Ar2Config { window, lag, ..*c };
+                match self {
+                    Indicator::Ar2Damping(_) => Indicator::Ar2Damping(c),
+                    _ => Indicator::Ar2Modulus(c),
+                }
             }
         }
     }
@@ -125,6 +146,8 @@ impl Indicator {
     ///   [`AR2_LOC_DAMPING_RATIO`] of modes up to [`AR2_LOC_MODE_HZ`]:
     ///   `lo = exp(-2 pi zeta_max f_max tau)` (0.939 at a 10 ms lag), so it means the same
     ///   physical margin at every telemetry rate.
+    /// * AR(2) damping `1 - zeta`: damping ratios `0..=` [`AR2_LOC_DAMPING_RATIO`] directly,
+    ///   `[1 - zeta_max, 1]` = [0.9, 1], at every rate, lag and mode frequency.
     pub fn assumed_loc_range(&self, rate_hz: f64) -> (f64, f64) {
         match self {
             Indicator::Ac1 { .. } => crate::builder::ASSUMED_LOC_RANGE,
@@ -135,6 +158,7 @@ impl Indicator {
                 );
                 (lo, 1.0)
             }
+            Indicator::Ar2Damping(_) => (1.0 - AR2_LOC_DAMPING_RATIO, 1.0),
         }
     }
 }
@@ -153,6 +177,10 @@ pub enum IndicatorWindow {
         window: Ar2Window,
         /// The last output's status was [`Ar2Status::Flat`].
         flat: bool,
+        /// The indicator is the damping `1 - zeta` ([`Indicator::Ar2Damping`]), else the
+        /// modulus.
+        #[serde(default)]
+        damping: bool,
     },
 }
 
@@ -161,9 +189,10 @@ impl IndicatorWindow {
     pub fn new(indicator: &Indicator) -> Result<Self> {
         Ok(match indicator {
             Indicator::Ac1 { window } => IndicatorWindow::Ac1(Ac1Window::new(*window)?),
-            Indicator::Ar2Modulus(c) => IndicatorWindow::Ar2 {
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => IndicatorWindow::Ar2 {
                 window: Ar2Window::new(*c)?,
                 flat: false,
+                damping: matches!(indicator, Indicator::Ar2Damping(_)),
             },
         })
     }
@@ -174,10 +203,18 @@ impl IndicatorWindow {
     pub fn step(&mut self, v: f64, level: f64) -> f64 {
         match self {
             IndicatorWindow::Ac1(a) => a.step(v),
-            IndicatorWindow::Ar2 { window, flat } => {
+            IndicatorWindow::Ar2 {
+                window,
+                flat,
+                damping,
+            } => {
                 let out = window.step(v, level);
                 *flat = out.status == Ar2Status::Flat;
-                out.indicator()
+                if *damping {
+                    out.damping_indicator()
+                } else {
+                    out.indicator()
+                }
             }
         }
     }
@@ -195,7 +232,7 @@ impl IndicatorWindow {
     pub fn reset(&mut self) {
         match self {
             IndicatorWindow::Ac1(a) => a.reset(),
-            IndicatorWindow::Ar2 { window, flat } => {
+            IndicatorWindow::Ar2 { window, flat, .. } => {
                 window.restart();
                 *flat = false;
             }
@@ -208,8 +245,11 @@ impl IndicatorWindow {
             (IndicatorWindow::Ac1(a), Indicator::Ac1 { window }) => {
                 a.window() == *window && a.is_consistent()
             }
-            (IndicatorWindow::Ar2 { window, .. }, Indicator::Ar2Modulus(c)) => {
-                window.config() == c && window.is_consistent()
+            (IndicatorWindow::Ar2 { window, damping, .. }, Indicator::Ar2Modulus(c)) => {
+                !*damping && window.config() == c && window.is_consistent()
+            }
+            (IndicatorWindow::Ar2 { window, damping, .. }, Indicator::Ar2Damping(c)) => {
+                *damping && window.config() == c && window.is_consistent()
             }
             _ => false,
         }
@@ -293,5 +333,41 @@ mod tests {
             Indicator::Ac1 { window: 50 }.assumed_loc_range(500.0),
             (0.9, 1.0)
         );
+    }
+
+    #[test]
+    fn ar2_damping_is_its_own_kind_with_a_rate_free_loc_range() {
+        let d = Indicator::Ar2Damping(Ar2Config::default());
+        let text = serde_json::to_string(&d).unwrap();
+        assert_eq!(
+            text,
+            r#"{"kind":"ar2_damping","window":625,"lag":5,"trend":"constant","min_rms_fraction":0.0}"#
+        );
+        assert_eq!(serde_json::from_str::<Indicator>(&text).unwrap(), d);
+        assert_eq!((d.kind(), d.label().as_str()), ("ar2_damping", "ad625l5"));
+        for rate in [200.0, 500.0, 2000.0] {
+            assert_eq!(d.assumed_loc_range(rate), (0.9, 1.0));
+        }
+        let half = d.scaled(0.4);
+        assert!(matches!(half, Indicator::Ar2Damping(c) if c.window == 250 && c.lag == 2));
+        // A window of one kind is not consistent with the other kind's profile.
+        let w = IndicatorWindow::new(&d).unwrap();
+        assert!(w.is_consistent_with(&d));
+        assert!(!w.is_consistent_with(&Indicator::Ar2Modulus(Ar2Config::default())));
+        // Same fit, the indicator is the damping: a lightly damped 6 Hz mode.
+        let (zeta, wn) = (0.05, 2.0 * core::f64::consts::PI * 6.0);
+        let wd = wn * libm::sqrt(1.0 - zeta * zeta);
+        let (mut a, mut b) = (
+            IndicatorWindow::new(&d).unwrap(),
+            Ar2Window::new(Ar2Config::default()).unwrap(),
+        );
+        let mut last = (f64::NAN, f64::NAN);
+        for t in 0..700 {
+            let s = t as f64 / 500.0;
+            let x = libm::exp(-zeta * wn * s) * libm::cos(wd * s);
+            last = (a.step(x, 0.0), b.step(x, 0.0).damping_indicator());
+        }
+        assert_eq!(last.0.to_bits(), last.1.to_bits());
+        assert!((last.0 - 0.95).abs() < 1e-6);
     }
 }

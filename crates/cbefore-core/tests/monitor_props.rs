@@ -13,8 +13,9 @@ fn small_monitor() -> Monitor {
     small_monitor_with(false)
 }
 
-/// AC1 on every signal (the paper's), or a mix: AR(2) (both trends, one with the amplitude
-/// floor) on u_p, u_t and AC1 on u_q, with calibrated forecast horizons.
+/// AC1 on every signal (the paper's), or a mix: the AR(2) modulus (intercept, amplitude floor)
+/// on u_p, the AR(2) damping (no intercept) on u_t and AC1 on u_q, with calibrated forecast
+/// horizons.
 fn small_monitor_with(ar2: bool) -> Monitor {
     let mut config = MonitorConfig::preset("cinego").unwrap();
     config.signals.iter_mut().for_each(|s| {
@@ -29,7 +30,7 @@ fn small_monitor_with(ar2: bool) -> Monitor {
             min_rms_fraction: 1e-4,
         });
         config.signals[2].signal = Axis::Collective;
-        config.signals[2].indicator = Indicator::Ar2Modulus(Ar2Config {
+        config.signals[2].indicator = Indicator::Ar2Damping(Ar2Config {
             window: 7,
             lag: 1,
             trend: Ar2Trend::None,
@@ -148,10 +149,11 @@ proptest! {
         let layout = m.layout().clone();
         let mut detrend: Vec<MovingAverageDetrend> = config.signals.iter().map(|s| MovingAverageDetrend::new(s.detrend_window).unwrap()).collect();
         #[allow(clippy::large_enum_variant)]
-        enum Chain { Ac1(cbefore_core::Ac1Window), Ar2(Ar2Window) }
+        enum Chain { Ac1(cbefore_core::Ac1Window), Ar2(Ar2Window), Ar2Damping(Ar2Window) }
         let fresh = |ind: &Indicator| match ind {
             Indicator::Ac1 { window } => Chain::Ac1(cbefore_core::Ac1Window::new(*window).unwrap()),
             Indicator::Ar2Modulus(c) => Chain::Ar2(Ar2Window::new(*c).unwrap()),
+            Indicator::Ar2Damping(c) => Chain::Ar2Damping(Ar2Window::new(*c).unwrap()),
         };
         let mut chains: Vec<Chain> = config.signals.iter().map(|s| fresh(&s.indicator)).collect();
         let mut was_active = false;
@@ -177,6 +179,7 @@ proptest! {
                 let e = match &mut chains[k] {
                     Chain::Ac1(a) => a.step(v),
                     Chain::Ar2(a) => a.step(v, level).indicator(),
+                    Chain::Ar2Damping(a) => a.step(v, level).damping_indicator(),
                 };
                 prop_assert_eq!(out.detrended[k].to_bits(), v.to_bits(), "detrended k={}", k);
                 prop_assert_eq!(out.ews[k].to_bits(), e.to_bits(), "E k={}", k);
@@ -232,7 +235,8 @@ fn profile_versions_1_and_2() {
     let text = p.to_json().unwrap();
     assert!(text.contains("\"version\": 2"));
     assert!(text.contains("\"kind\": \"ar2_modulus\"") && text.contains("forecast_horizons_s"));
-    assert!(text.contains("u_t/ma3/ar7l1n"), "{text}");
+    assert!(text.contains("\"kind\": \"ar2_damping\""));
+    assert!(text.contains("u_t/ma3/ad7l1n"), "{text}");
     let back = Profile::from_json(&text).unwrap();
     assert_eq!(back, p);
     for (old, new) in [

@@ -38,8 +38,8 @@ fn monitor() -> Monitor {
     monitor_with(false)
 }
 
-/// The paper's CineGo preset, or AR(2) on u_p and the collective u_t (amplitude floor on,
-/// calibrated forecast horizons) next to AC1 on u_q.
+/// The paper's CineGo preset, or the AR(2) modulus on u_p and the AR(2) damping on the
+/// collective u_t (amplitude floor on, calibrated forecast horizons) next to AC1 on u_q.
 fn monitor_with(ar2: bool) -> Monitor {
     let mut config = MonitorConfig::preset("cinego").unwrap();
     config.gate.idle_speed = 1000.0;
@@ -51,7 +51,7 @@ fn monitor_with(ar2: bool) -> Monitor {
         };
         config.signals[0].indicator = Indicator::Ar2Modulus(c);
         config.signals[2].signal = Axis::Collective;
-        config.signals[2].indicator = Indicator::Ar2Modulus(Ar2Config {
+        config.signals[2].indicator = Indicator::Ar2Damping(Ar2Config {
             trend: Ar2Trend::None,
             ..c
         });

@@ -392,8 +392,9 @@ impl Profile {
             .collect()
     }
 
-    /// The indicator of each signal as a dict: `kind` (`ac1` or `ar2_modulus`), `window`
-    /// (samples) and, for `ar2_modulus`, `lag` (samples), `trend`, `min_rms_fraction`.
+    /// The indicator of each signal as a dict: `kind` (`ac1`, `ar2_modulus` or
+    /// `ar2_damping`), `window` (samples) and, for the AR(2) kinds, `lag` (samples), `trend`,
+    /// `min_rms_fraction`.
     #[getter]
     fn indicators<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, pyo3::types::PyDict>>> {
         self.inner
@@ -404,7 +405,7 @@ impl Profile {
                 let d = pyo3::types::PyDict::new(py);
                 d.set_item("kind", s.indicator.kind())?;
                 d.set_item("window", s.indicator.window())?;
-                if let core_::Indicator::Ar2Modulus(c) = &s.indicator {
+                if let Some(c) = s.indicator.ar2() {
                     d.set_item("lag", c.lag)?;
                     d.set_item("trend", c.trend.name())?;
                     d.set_item("min_rms_fraction", c.min_rms_fraction)?;
