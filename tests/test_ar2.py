@@ -65,8 +65,14 @@ def _check_fit(
         assert res.modulus[i] == pytest.approx(abs(roots[0]), abs=1e-7), i
         theta = abs(np.angle(roots[0]))
         assert res.frequency[i] == pytest.approx(theta / (2 * math.pi * lag), abs=1e-7), i
+        # Damping ratio of the continuous mode: s tau = log(root) = ln r + i theta.
+        s_tau = np.log(roots[0])
+        zeta = -s_tau.real / abs(s_tau)
+        if res.status[i] == STATUS["oscillatory"]:
+            assert res.damping[i] == pytest.approx(min(max(1 - zeta, 0.0), 1.0), abs=1e-6), i
     elif a1 * a1 + 4 * a2 > 1e-6 * scale:
         assert res.modulus[i] == 0.0 and math.isnan(res.frequency[i]), i
+        assert res.damping[i] == res.indicator[i], i
     assert res.rms[i] == pytest.approx(np.std(w), rel=1e-9), i
 
 
@@ -149,6 +155,9 @@ def test_damped_sinusoid_modulus_and_frequency_at_two_rates():
             assert res.modulus[i] == pytest.approx(math.exp(-lag / rate / tau), abs=1e-9)
             assert res.frequency[i] * rate == pytest.approx(f_hz, abs=1e-6)
             assert res.indicator[i] == res.modulus[i]
+            # 1 - zeta, zeta = 1 / (tau w_n) with w_n = sqrt((1/tau)^2 + (2 pi f)^2).
+            wn = math.hypot(1.0 / tau, 2 * math.pi * f_hz)
+            assert res.damping[i] == pytest.approx(1.0 - 1.0 / (tau * wn), abs=1e-9)
 
 
 def test_states_by_hand():
@@ -205,6 +214,7 @@ def test_to_dict_and_status_names():
         "rms",
         "status",
         "indicator",
+        "damping",
     ]
     assert d["status"].dtype == np.uint8 and d["a1"].dtype == np.float64
     assert cbefore.AR2_STATUS_NAMES == [

@@ -37,9 +37,13 @@ pub struct Ar2Result {
     /// amplitude or flat, NaN when warming up or not finite.
     #[pyo3(get)]
     indicator: Py<PyAny>,
+    /// The damping indicator `1 - zeta` of the complex pair, clamped to [0, 1] (indicator kind
+    /// `ar2_damping`), with the same 0 and NaN cases as `indicator`.
+    #[pyo3(get)]
+    damping: Py<PyAny>,
 }
 
-const COLUMNS: [&str; 8] = [
+const COLUMNS: [&str; 9] = [
     "a1",
     "a2",
     "intercept",
@@ -48,6 +52,7 @@ const COLUMNS: [&str; 8] = [
     "rms",
     "status",
     "indicator",
+    "damping",
 ];
 
 #[pymethods]
@@ -69,6 +74,7 @@ impl Ar2Result {
             &self.rms,
             &self.status,
             &self.indicator,
+            &self.damping,
         ];
         for (k, v) in COLUMNS.iter().zip(cols) {
             d.set_item(k, v.clone_ref(py))?;
@@ -133,6 +139,7 @@ fn rolling_ar2<'py>(
         Vec::with_capacity(n),
         Vec::with_capacity(n),
     );
+    let mut damp = Vec::with_capacity(n);
     py.detach(|| {
         for i in 0..n {
             let out = est.step(v[i], l.as_ref().map_or(f64::NAN, |l| l[i]));
@@ -144,6 +151,7 @@ fn rolling_ar2<'py>(
             rms.push(out.rms);
             st.push(out.status.code());
             e.push(out.indicator());
+            damp.push(out.damping_indicator());
         }
     });
     let col = |x: Vec<f64>| PyArray1::from_vec(py, x).into_any().unbind();
@@ -156,6 +164,7 @@ fn rolling_ar2<'py>(
         rms: col(rms),
         status: PyArray1::from_vec(py, st).into_any().unbind(),
         indicator: col(e),
+        damping: col(damp),
     })
 }
 

@@ -66,11 +66,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--indicator",
-        choices=("ac1", "ar2"),
+        choices=("ac1", "ar2", "ar2d"),
         help=(
             "early-warning indicator of every signal: ac1 (lag-1 autocorrelation, the paper's "
-            "and the presets') or ar2 (modulus of the complex roots of an AR(2) fit at lags "
-            "L, 2L); default: the preset's (ac1)"
+            "and the presets'), ar2 (modulus of the complex roots of an AR(2) fit at lags "
+            "L, 2L) or ar2d (that root pair's damping, 1 - zeta, the same at any mode "
+            "frequency); default: the preset's (ac1)"
         ),
     )
     p.add_argument(
@@ -89,7 +90,7 @@ def register(subparsers: Any) -> None:
         "--ar2-window-s",
         type=float,
         metavar="S",
-        help=f"AR(2) trailing window, seconds (ar2 only; default {DEFAULT_AR2_WINDOW_S:g})",
+        help=f"AR(2) trailing window, seconds (ar2/ar2d only; default {DEFAULT_AR2_WINDOW_S:g})",
     )
     p.add_argument(
         "--ar2-lag-s",
@@ -97,13 +98,13 @@ def register(subparsers: Any) -> None:
         metavar="S",
         help=(
             "AR(2) lag L between the regressors, seconds, rounded to whole samples, >= 1 "
-            f"(ar2 only; default {DEFAULT_AR2_LAG_S:g})"
+            f"(ar2/ar2d only; default {DEFAULT_AR2_LAG_S:g})"
         ),
     )
     p.add_argument(
         "--ar2-trend",
         choices=("constant", "none"),
-        help="AR(2) intercept: constant (default) or none (ar2 only)",
+        help="AR(2) intercept: constant (default) or none (ar2/ar2d only)",
     )
     p.add_argument(
         "--ar2-min-rms-fraction",
@@ -111,7 +112,7 @@ def register(subparsers: Any) -> None:
         metavar="F",
         help=(
             "AR(2) amplitude floor: indicator 0 when the window's rms is below F times the "
-            "mean rotor speed (unit-free, 0 disables; ar2 only; default 0)"
+            "mean rotor speed (unit-free, 0 disables; ar2/ar2d only; default 0)"
         ),
     )
     p.add_argument(

@@ -78,9 +78,9 @@ def register(subparsers: Any) -> None:
         action="append",
         metavar="KIND",
         help=(
-            "indicator to sweep (repeatable): ac1 (the presets'), or ar2[:WINDOW_S[:LAG_S]] "
-            "(AR(2) root modulus, window and lag in seconds; --ac1 does not apply to it); "
-            "default: the preset's"
+            "indicator to sweep (repeatable): ac1 (the presets'), ar2[:WINDOW_S[:LAG_S]] "
+            "(AR(2) root modulus, window and lag in seconds; --ac1 does not apply to it) or "
+            "ar2d[:WINDOW_S[:LAG_S]] (the same fit's damping, 1 - zeta); default: the preset's"
         ),
     )
     p.add_argument("--detrend", metavar="W,W,...", help="moving-average windows, samples")

@@ -82,18 +82,22 @@ def _is_ac1(indicator: str | None) -> bool:
 
 def indicator_kwargs(indicator: str | None) -> dict[str, Any]:
     """``Profile.from_preset`` / ``calibrate`` keywords of a grid indicator: ``None`` (the
-    preset's), ``ac1``, or ``ar2[:WINDOW_S[:LAG_S]]``."""
+    preset's), ``ac1``, ``ar2[:WINDOW_S[:LAG_S]]`` (the AR(2) root modulus) or
+    ``ar2d[:WINDOW_S[:LAG_S]]`` (the same fit's damping, 1 - zeta)."""
     if indicator is None or indicator == "ac1":
         return {"indicator": indicator}
     kind, *params = indicator.split(":")
-    if kind != "ar2" or len(params) > 2:
-        raise ConfigError(f"indicator {indicator!r}; allowed: ac1, ar2[:WINDOW_S[:LAG_S]]")
+    if kind not in ("ar2", "ar2d") or len(params) > 2:
+        raise ConfigError(
+            f"indicator {indicator!r}; allowed: ac1, ar2[:WINDOW_S[:LAG_S]], "
+            "ar2d[:WINDOW_S[:LAG_S]]"
+        )
     try:
         vals = [float(v) for v in params]
     except ValueError:
         raise ConfigError(f"indicator {indicator!r}: WINDOW_S and LAG_S are seconds") from None
     return {
-        "indicator": "ar2",
+        "indicator": kind,
         "ar2_window_s": vals[0] if vals else None,
         "ar2_lag_s": vals[1] if len(vals) > 1 else None,
     }
