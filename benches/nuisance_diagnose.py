@@ -30,7 +30,6 @@ import numpy as np
 from cbefore.profiles import load_profile
 from cbefore.sim import scenarios
 from cbefore.sim.dynamics import PILOT_HZ
-from cbefore.sim.platforms import get_platform
 from cbefore.sources import read_log
 from cbefore.stream import onsets, run_stream
 

@@ -6,11 +6,14 @@
 One command, every number from a ``cbefore`` command it runs (listed in ``OUT/commands.txt``):
 
 1. **Simulated flights**, per platform (cinego, datacan75): ``cal`` (seeds 1000..) builds every
-   profile's references; ``select`` (seeds 2000..) scores the candidates; ``eval`` (seeds 0..)
-   is held out and used for nothing but the final rows. Stacks: the paper's (u_p, u_q, u_r,
-   lag-1 AC1, the preset's windows and lambda, unchanged), the current two-signal AC1
-   (u_p, u_q) and the candidate grids (``CANDIDATE_GRID`` AC1, ``AR2_GRID``); each is ``cbefore sweep SELECT
-   --calibration CAL`` (calibrated on ``cal`` only, scored on ``select``).
+   profile's references; ``select`` (seeds 2000.., ``--select-nominal`` nominal flights, 80 by
+   default: 20 could not resolve a 10 % false-alarm rate) scores the candidates; ``eval``
+   (seeds 0..) is held out and used for nothing but the final rows. Stacks: the paper's
+   (u_p, u_q, u_r, lag-1 AC1, the preset's windows and lambda, unchanged), the current
+   two-signal AC1 (u_p, u_q), the AR(2) modulus profile first recommended (``MODULUS``, kept as
+   a row) and the candidate grids (``CANDIDATE_GRID`` AC1, ``AR2_GRID`` with the AR(2) root
+   modulus and damping); each is ``cbefore sweep SELECT --calibration CAL`` (calibrated on
+   ``cal`` only, scored on ``select``).
 2. **Selection rule** (calibration flights only; written to ``OUT/selection.md``): over both
    platforms' ``select`` scores, a candidate is feasible when SysID FP <= 10 % and early FP <= 2 %
    on each platform; among the feasible (else the least infeasible: smallest summed excess) the
@@ -102,6 +105,11 @@ class Stack:
 
 PAPER = Stack("paper", "paper u_p,u_q,u_r AC1", "u_p,u_q,u_r")
 CURRENT = Stack("2sig", "current u_p,u_q AC1", "u_p,u_q")
+#: The profile this bench recommended from a 20-nominal ``select`` split (AR(2) root modulus),
+#: kept as a row: its held-out SysID FP (7/24 on cinego) is what issue 12's nuisance work fixes.
+MODULUS = Stack("mod", "AR(2) modulus u_p,u_q ar2:1.5:0.01 MA 50 D 50:150:250 lambda 0.88 "
+                "assumed-LOC", "u_p,u_q", 50, None, (50, 150, 250), 0.88, "ar2:1.5:0.01",
+                "assumed")  # fmt: skip
 #: The AC1 candidate grid (windows in samples at 500 Hz; detrend and AC1 window, lambda).
 CANDIDATE_GRID = {
     "detrend": (25, 50),
@@ -116,9 +124,17 @@ CANDIDATE_GRID = {
 #: A smoke sweep on cinego select showed the data-driven LOC reference of the AR(2) modulus
 #: full of zeros (the indicator is 0 for much of the span before LOC) and the detector windows
 #: of AC1 too long for an indicator that is already a 1.25 s window; so the AR(2) candidates use
-#: the assumed AR(2) LOC reference and shorter detector windows.
+#: the assumed AR(2) LOC reference and shorter detector windows. ``ar2d``: the same fit's
+#: damping 1 - zeta (docs/algorithm.md section 14: the modulus's false alarms on big tilt
+#: steps are well-damped 1-3 Hz modes that sit near the unit circle at a 10 ms lag).
 AR2_GRID = {
-    "indicator": ("ar2:1.25:0.01", "ar2:1.5:0.01"),
+    "indicator": (
+        "ar2:1.25:0.01",
+        "ar2:1.5:0.01",
+        "ar2d:0.75:0.01",
+        "ar2d:1.0:0.01",
+        "ar2d:1.5:0.01",
+    ),
     "detrend": (25, 50),
     "windows": ((50, 150, 250), (100, 250, 500)),
     "lambda": (0.8, 0.88, 0.92),
@@ -147,8 +163,9 @@ def _outputs(args: list[str]) -> list[Path]:
 
 def _cache_key(shown: str) -> str:
     """The command without ``--jobs N`` (results are the same for any number of workers),
-    plus a digest of every JSON file it reads (profiles, manifests): a profile rewritten at the
-    same path must not reuse the old result."""
+    plus a digest of every JSON file it reads (profiles, manifests, a data set folder's
+    ``manifest.json``): a profile rewritten or a data set regenerated at the same path must not
+    reuse the old result."""
     import hashlib
 
     digests = []
@@ -157,6 +174,8 @@ def _cache_key(shown: str) -> str:
         if i and toks[i - 1] in ("--write-best", "--csv", "--per-flight", "--markdown", "-o"):
             continue  # an output
         path = Path(tok.partition("=")[2] or tok)
+        if path.is_dir() and (path / "manifest.json").is_file():
+            path = path / "manifest.json"
         if path.suffix == ".json" and path.is_file():
             digests.append(hashlib.sha1(path.read_bytes()).hexdigest()[:12])
     return re.sub(r" --jobs \d+", "", shown) + (" #" + ",".join(digests) if digests else "")
@@ -315,7 +334,8 @@ def profile_stacks(
     for plat in PLATFORMS:
         ensure_set(data / plat / "eval", plat, args.loc, args.nominal, args.flyaway, 0, args.jobs)
         ensure_set(data / plat / "cal", plat, args.cal, args.cal, 0, 1000, args.jobs)
-        ensure_set(data / plat / "select", plat, args.cal, 2 * args.cal, 0, 2000, args.jobs)
+        ensure_set(data / plat / "select", plat, args.cal, args.select_nominal, 0, 2000,
+                   args.jobs)  # fmt: skip
     grid = {k: v[:1] for k, v in CANDIDATE_GRID.items()} if args.quick else CANDIDATE_GRID
     grid_args = ["--signals", "u_p,u_q"]
     grid_args += ["--detrend", ",".join(map(str, grid["detrend"]))]
@@ -368,12 +388,19 @@ def profile_stacks(
     for plat in PLATFORMS:
         d = data / plat
         profiles[plat] = {}
-        for st in (PAPER, CURRENT, rec):
+        for st in stacks_with(rec):
             p = d / f"profile_{st.key}.json"
             sweep(d / "select", d / "cal", plat, st.sweep_args(),
                   out / f"select_{plat}_{st.key}.csv", args.jobs, write=p)  # fmt: skip
             profiles[plat][st.key] = p
     return profiles, rec
+
+
+def stacks_with(rec: Stack) -> tuple[Stack, ...]:
+    """The rows of every table: the paper's, the current AC1, the first AR(2) modulus pick
+    (unless it is the selection again) and the selected profile."""
+    same = rec.sweep_args() == MODULUS.sweep_args()
+    return (PAPER, CURRENT, rec) if same else (PAPER, CURRENT, MODULUS, rec)
 
 
 def _label(st: Stack, plat: str | None = None) -> str:
@@ -383,7 +410,7 @@ def _label(st: Stack, plat: str | None = None) -> str:
 def sim_part(data: Path, out: Path, profiles: dict[str, dict[str, Path]], rec: Stack,
              jobs: int) -> dict[str, dict]:  # fmt: skip
     docs: dict[str, dict] = {}
-    stacks = (PAPER, CURRENT, rec)
+    stacks = stacks_with(rec)
     for plat in PLATFORMS:
         other = next(p for p in PLATFORMS if p != plat)
         profs = {_label(st): profiles[plat][st.key] for st in stacks}
@@ -450,7 +477,7 @@ def sitl_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict:
     sitl = SHARED / "sitl"
     manifest = REPO / "docs" / "results" / "sitl_manifest.json"
     profs: dict[str, Path] = {}
-    for st in (PAPER, CURRENT, rec):
+    for st in stacks_with(rec):
         p = data / f"sitl_profile_{st.key}.json"
         sweep(manifest, sitl / SITL_CALIBRATION, "cinego", st.sweep_args(200.0),
               out / f"sitl_select_{st.key}.csv", jobs, write=p, layout="ardupilot-quadx",
@@ -477,7 +504,7 @@ def real_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict[str, dict]:
         others = [f for f in REAL_FILES if f != held]
         man = _real_manifest(data / f"real_loo_{held}.json", others)
         profs: dict[str, Path] = {}
-        for st in (PAPER, CURRENT, rec):
+        for st in stacks_with(rec):
             p = data / f"real_loo_{held}_{st.key}.json"
             sweep(real / held, man, "cinego", st.sweep_args(), out / f"real_loo_select_{st.key}.csv",
                   jobs, write=p, extra=root)  # fmt: skip
@@ -486,7 +513,7 @@ def real_part(data: Path, out: Path, rec: Stack, jobs: int) -> dict[str, dict]:
                               ["--label-rule", LABEL_RULE])  # fmt: skip
     man = _real_manifest(data / "real_all.json", list(REAL_FILES))
     profs = {}
-    for st in (PAPER, CURRENT, rec):
+    for st in stacks_with(rec):
         p = data / f"real_252_{st.key}.json"
         sweep(real / REAL_252, man, "cinego", st.sweep_args(252.0),
               out / f"real_252_select_{st.key}.csv", jobs, write=p,
@@ -511,7 +538,7 @@ def indiflight_part(
     real, indi = SHARED / "real", SHARED / "real" / "indiflight"
     man = _real_manifest(data / "real_all.json", list(REAL_FILES))
     profs: dict[str, Path] = {}
-    for st in (PAPER, CURRENT, rec):
+    for st in stacks_with(rec):
         p = data / f"indiflight_{st.key}.json"
         sweep(indi, man, "cinego", st.sweep_args(), out / f"indiflight_select_{st.key}.csv", jobs,
               write=p, extra=["--data-root", str(real), "--loc-reference", "assumed"])  # fmt: skip
@@ -584,6 +611,7 @@ def done_when(parts: dict, indi_rows: dict[str, list[int]]) -> list[str]:
     stacks = (
         ("paper", "paper"),
         ("current", "current 2-signal AC1"),
+        ("AR(2) modulus", "first AR(2) modulus pick"),
         ("recommended", "recommended"),
     )
     lines = ["| criterion | " + " | ".join(n for _, n in stacks) + " |",
@@ -665,7 +693,8 @@ def write_report(out: Path, parts: dict, args: argparse.Namespace) -> None:
         "",
         "Generated by `python benches/recommend.py` (every command below). Simulated sets per "
         f"platform: `cal` seeds 1000.. ({args.cal} LOC + {args.cal} nominal) builds references, "
-        f"`select` seeds 2000.. ({args.cal} LOC + {2 * args.cal} nominal) scores candidates, "
+        f"`select` seeds 2000.. ({args.cal} LOC + {args.select_nominal} nominal) scores "
+        "candidates, "
         f"`eval` seeds 0.. ({args.loc} LOC + {args.nominal} nominal + {args.flyaway} flyaway) "
         "is held out. A nominal-scenario flight that the simulator flew past 90 deg is a LOC "
         "flight (eq. 1). Real logs use the label rule "
@@ -726,8 +755,12 @@ def main() -> int:
     ap.add_argument("--loc", type=int, default=50)
     ap.add_argument("--nominal", type=int, default=24)
     ap.add_argument("--flyaway", type=int, default=4)
+    ap.add_argument("--cal", type=int, default=10, help="cal LOC and nominal flights, select LOC")
     ap.add_argument(
-        "--cal", type=int, default=10, help="cal LOC and nominal flights; select: x1, x2"
+        "--select-nominal",
+        type=int,
+        default=80,
+        help="nominal flights of the select split (seeds 2000..; 20 cannot resolve 10 %%)",
     )
     ap.add_argument("--parts", default="sim,sitl,real,indiflight")
     ap.add_argument("--quick", action="store_true", help="one candidate only (a smoke run)")
