@@ -9,7 +9,8 @@ that warns and every LOC flight) it replays the profile through the one streamin
 manoeuvre start, the pilot's command segment then and in the indicator's window before it
 (reconstructed from the flight's recorded parameters by the simulator's own functions:
 tilt step, punch-out, yaw spin, level), each signal's indicator value and the window
-probabilities, and how long the warning lasts. Issue 12's nuisance-alarm diagnosis; it reads
+probabilities, the AR(2) fit's mode (frequency and damping ``1 - zeta``, for an AR(2)
+profile), and how long the warning lasts. Issue 12's nuisance-alarm diagnosis; it reads
 the simulator, never changes it.
 
 ``--confirm T,T,...`` instead measures what a confirmation time would do (a warning raised only
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cbefore import rolling_ar2
 from cbefore.profiles import load_profile
 from cbefore.sim import scenarios
 from cbefore.sim.dynamics import PILOT_HZ
@@ -76,6 +78,15 @@ def describe(segs: list[tuple[float, float, str, float]], t0: float, t1: float) 
     return ", ".join(parts) or "hover"
 
 
+def yaw_ramp(labels: dict, t: float) -> str:
+    """The yaw-LOC scenario's command at ``t``: the yaw-rate ramp (no segments)."""
+    prm = labels["params"]
+    if "yaw_ramp_dps2" not in prm:
+        return "hover"
+    rate = min(max(t - float(prm["manoeuvre_start_s"]), 0.0) * prm["yaw_ramp_dps2"], 2000.0)
+    return f"yaw ramp at {rate:.0f} dps"
+
+
 def row(path: Path, profile_path: Path) -> dict | None:
     labels = json.loads(Path(str(path) + ".labels.json").read_text())["labels"]
     (log,) = read_log(path)
@@ -90,6 +101,13 @@ def row(path: Path, profile_path: Path) -> dict | None:
     prof = load_profile(profile_path)
     win_s = max(spec[2] for spec in prof.ews_specs) / prof.sample_rate_hz
     segs = segments(labels) if labels["scenario"] == "nominal" else []
+    ind = prof.indicators[0]
+    modes = []
+    if "lag" in ind:  # the AR(2) fit behind the indicator: its mode's frequency and damping
+        for k in range(res.detrended.shape[1]):
+            fit = rolling_ar2(res.detrended[:, k], window=ind["window"], lag=ind["lag"])
+            hz = float(fit.frequency[i]) * prof.sample_rate_hz
+            modes.append(f"{hz:.1f} Hz, {float(fit.damping[i]):.2f}")
     assert log.attitude is not None
     t_att, roll, pitch = log.attitude
     att = max(abs(float(np.interp(t[i], t_att, a))) for a in (roll, pitch))
@@ -103,9 +121,10 @@ def row(path: Path, profile_path: Path) -> dict | None:
         "episodes": int(on.size),
         "ews": [float(x) for x in res.ews[i]],
         "wp": [float(x) for x in res.window_probability[i]],
-        "now": describe(segs, float(t[i]) - 0.3, float(t[i])),
-        "window": describe(segs, float(t[i]) - win_s, float(t[i])),
+        "now": describe(segs, float(t[i]) - 0.3, float(t[i])) if segs else yaw_ramp(labels, t[i]),
+        "window": describe(segs, float(t[i]) - win_s, float(t[i])) if segs else "yaw ramp",
         "att": att,
+        "modes": " / ".join(modes) or "-",
     }
 
 
@@ -165,16 +184,17 @@ def main() -> int:
     rows = [r for n in names if (r := row(args.dataset / n, args.profile)) is not None]
     lines = [
         "| flight | scenario | first warning s | after manoeuvre start s | to LOC s | warning "
-        "lasts s | episodes | indicator per signal | window probabilities | |attitude| deg | "
-        "command in the last 0.3 s | commands in the indicator window |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "lasts s | episodes | indicator per signal | AR(2) mode per signal: Hz, 1 - zeta | "
+        "window probabilities | |attitude| deg | command in the last 0.3 s | commands in the "
+        "indicator window |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         f2 = lambda xs: " / ".join(f"{x:.2f}" for x in xs)  # noqa: E731
         loc = "-" if r["to_loc"] is None else f"{r['to_loc']:.2f}"
         lines.append(
             f"| {r['flight']} | {r['scenario']} | {r['t_warn']:.2f} | {r['after_start']:.2f} | "
-            f"{loc} | {r['warn_s']:.2f} | {r['episodes']} | {f2(r['ews'])} | {f2(r['wp'])} | "
+            f"{loc} | {r['warn_s']:.2f} | {r['episodes']} | {f2(r['ews'])} | {r['modes']} | {f2(r['wp'])} | "
             f"{r['att']:.0f} | {r['now']} | {r['window']} |"
         )
     text = "\n".join(lines) + "\n"

@@ -74,7 +74,11 @@ impl Indicator {
         match self {
             Indicator::Ac1 { window } => alloc::format!("ac{window}"),
             Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => {
-                let tag = if self.kind() == INDICATOR_KINDS[2] { "ad" } else { "ar" };
+                let tag = if self.kind() == INDICATOR_KINDS[2] {
+                    "ad"
+                } else {
+                    "ar"
+                };
                 let mut s = alloc::format!("{tag}{}l{}", c.window, c.lag);
                 if c.trend == Ar2Trend::None {
                     s.push('n');
@@ -100,18 +104,20 @@ impl Indicator {
                 }
                 Ok(())
             }
-            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => c.validate().map_err(|e| match e {
-                Error::InvalidConfig {
-                    field: f,
-                    value,
-                    allowed,
-                } => Error::InvalidConfig {
-                    field: alloc::format!("{field}.{}", f.trim_start_matches("ar2.")),
-                    value,
-                    allowed,
-                },
-                other => other,
-            }),
+            Indicator::Ar2Modulus(c) | Indicator::Ar2Damping(c) => {
+                c.validate().map_err(|e| match e {
+                    Error::InvalidConfig {
+                        field: f,
+                        value,
+                        allowed,
+                    } => Error::InvalidConfig {
+                        field: alloc::format!("{field}.{}", f.trim_start_matches("ar2.")),
+                        value,
+                        allowed,
+                    },
+                    other => other,
+                })
+            }
         }
     }
 
@@ -245,12 +251,18 @@ impl IndicatorWindow {
             (IndicatorWindow::Ac1(a), Indicator::Ac1 { window }) => {
                 a.window() == *window && a.is_consistent()
             }
-            (IndicatorWindow::Ar2 { window, damping, .. }, Indicator::Ar2Modulus(c)) => {
-                !*damping && window.config() == c && window.is_consistent()
-            }
-            (IndicatorWindow::Ar2 { window, damping, .. }, Indicator::Ar2Damping(c)) => {
-                *damping && window.config() == c && window.is_consistent()
-            }
+            (
+                IndicatorWindow::Ar2 {
+                    window, damping, ..
+                },
+                Indicator::Ar2Modulus(c),
+            ) => !*damping && window.config() == c && window.is_consistent(),
+            (
+                IndicatorWindow::Ar2 {
+                    window, damping, ..
+                },
+                Indicator::Ar2Damping(c),
+            ) => *damping && window.config() == c && window.is_consistent(),
             _ => false,
         }
     }
