@@ -670,6 +670,38 @@ def test_ar2_and_collective_signals_equal_the_standalone_chain():
     assert p.warmup_samples >= 10 + 250 - 2
 
 
+def test_ar2_damping_profile_runs_the_same_fit_as_a_damping_ratio():
+    """``indicator="ar2d"``: each signal's E_k is 1 - zeta of the rolling AR(2) fit
+    (``rolling_ar2(...).damping``), zeta from the roots of statsmodels' AutoReg fit; the assumed
+    LOC reference is U[0.9, 1]; step == run bit for bit."""
+    from statsmodels.tsa.ar_model import AutoReg
+
+    p = small_profile(indicator="ar2d", signals=["u_p", "u_q"], ar2_window_s=0.5, ac1_window=None)
+    assert [i["kind"] for i in p.indicators] == ["ar2_damping"] * 2
+    assert p.signals == ["u_p/ma10/ad250l5", "u_q/ma10/ad250l5"]
+    loc = json.loads(p.to_json())["references"][0]["loc"]
+    assert (loc["lo"], loc["hi"]) == (pytest.approx(0.9, abs=1e-15), 1.0)
+    rpm = _oscillating_rpm(3000, seed=4)
+    res = cbefore.Monitor(p).run(rpm)
+    diffs = cbefore.rotor_speed_differences(rpm, "betaflight-quadx")
+    for k in range(2):
+        det = cbefore.rolling_detrend(diffs[:, k], 10)
+        ar2 = cbefore.rolling_ar2(det, window=250, lag=5)
+        np.testing.assert_allclose(res.ews[:, k], ar2.damping, rtol=0, atol=1e-12)
+    det = cbefore.rolling_detrend(diffs[:, 0], 10)
+    i = 2900
+    a1, a2 = AutoReg(det[i - 249 : i + 1], lags=[5, 10], trend="c").fit().params[1:]
+    root = np.roots([1.0, -a1, -a2])[0]
+    s_tau = np.log(root)
+    assert res.ews[i, 0] == pytest.approx(1.0 + s_tau.real / abs(s_tau), abs=1e-7)
+    # the 7 Hz mode grows out of the noise: its damping indicator rises with it
+    assert res.ews[i, 0] > 0.6 > np.median(res.ews[300:1500, 0])
+    m = cbefore.Monitor(p)
+    for row, e in zip(rpm[:700], res.ews[:700], strict=True):
+        got = m.step(row.tolist())
+        assert np.array_equal(np.asarray(got.ews).view(np.uint64), e.view(np.uint64))
+
+
 def test_forecast_horizons_set_the_time_to_loc():
     """A calibrated horizon replaces (D_d - D_w) / rate: with only the smallest window
     detecting, dt_LOC counts down from its horizon."""

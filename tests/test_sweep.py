@@ -187,11 +187,16 @@ def test_sweep_varies_the_indicator(tiny: Path, capsys: pytest.CaptureFixture[st
     ]
     code = main(["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
                  "--signals", "u_p,u_q", "--lambda", "0.9", "--indicator", "ac1",
-                 "--indicator", "ar2:1.0:0.01", "--json", "--no-progress"])  # fmt: skip
+                 "--indicator", "ar2:1.0:0.01", "--indicator", "ar2d:1.0:0.01", "--json",
+                 "--no-progress"])  # fmt: skip
     assert code == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
-    assert sorted((r["indicator"], r["ac1"]) for r in rows) == [("ac1", 50), ("ar2:1.0:0.01", 500)]
-    for bad in ("ar9", "ar2:x", "ar2:1:0.01:3"):
+    assert sorted((r["indicator"], r["ac1"]) for r in rows) == [
+        ("ac1", 50),
+        ("ar2:1.0:0.01", 500),
+        ("ar2d:1.0:0.01", 500),
+    ]
+    for bad in ("ar9", "ar2:x", "ar2:1:0.01:3", "ar2d:x"):
         assert main(["sweep", str(tiny), "--preset", "cinego", "--layout", "betaflight-quadx",
                      "--indicator", bad]) == 3  # fmt: skip
     assert "Traceback" not in capsys.readouterr().err
