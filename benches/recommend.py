@@ -15,8 +15,9 @@ One command, every number from a ``cbefore`` command it runs (listed in ``OUT/co
    modulus and damping); each is ``cbefore sweep SELECT --calibration CAL`` (calibrated on
    ``cal`` only, scored on ``select``).
 2. **Selection rule** (calibration flights only; written to ``OUT/selection.md``): over both
-   platforms' ``select`` scores, a candidate is feasible when SysID FP <= 10 % and early FP <= 2 %
-   on each platform; among the feasible (else the least infeasible: smallest summed excess) the
+   platforms' ``select`` scores, a candidate is feasible when the one-sided 95 % upper
+   (Clopper-Pearson) bound of its SysID FP rate is <= 10 % (e.g. at most 2 of 75) and early FP
+   <= 2 % on each platform; among the feasible (else the least infeasible: smallest summed excess) the
    highest worse-platform TP rate wins, then the longer worse-platform median lead, then the
    smaller worse-platform |mean forecast error|.
 3. **Held out**: ``cbefore evaluate`` of the paper's, the current and the recommended profiles
@@ -238,6 +239,19 @@ def _f(r: dict, k: str) -> float:
     return float(r[k]) if r.get(k) not in (None, "") else float("nan")
 
 
+#: Confidence of the upper bound on a candidate's SysID FP rate that must meet MAX_SYSID_FP.
+#: The point estimate alone picked a candidate at the limit (1 of 19) whose held-out rate was
+#: 7 of 24: a false-alarm rate measured on a few dozen flights needs a margin.
+FP_CONFIDENCE = 0.95
+
+
+def fp_upper_bound(k: int, n: int) -> float:
+    """One-sided ``FP_CONFIDENCE`` Clopper-Pearson upper bound of a rate seen k times in n."""
+    from scipy.stats import beta
+
+    return 1.0 if k >= n else float(beta.ppf(FP_CONFIDENCE, k + 1, n - k))
+
+
 def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[str]]:
     """The selection rule (module doc) over the candidates' select-split rows."""
     keyf = ("signals", "indicator", "detrend", "ac1", "windows", "threshold", "loc_reference")
@@ -253,7 +267,7 @@ def select(rows_by_plat: dict[str, list[dict]]) -> tuple[tuple[str, ...], list[s
         if len(per) != len(rows_by_plat):
             continue
         excess = sum(
-            max(0.0, _f(r, "sysid_fp_rate") - MAX_SYSID_FP)
+            max(0.0, fp_upper_bound(int(r["sysid_fp"]), int(r["n_nominal"])) - MAX_SYSID_FP)
             + max(0.0, _f(r, "early_fp_rate") - MAX_EARLY_FP)
             for r in per.values()
         )
@@ -369,8 +383,9 @@ def profile_stacks(
         "# Selection on calibration flights only\n\n"
         "Rows: `cbefore sweep PLATFORM/select --calibration PLATFORM/cal` (calibrated on seeds "
         "1000.., scored on seeds 2000..; the held-out seeds 0.. are not read). Rule "
-        "(benches/recommend.py): feasible = SysID FP <= 10 % and early FP <= 2 % on both "
-        "platforms; then the highest worse-platform TP rate, the longer worse-platform median "
+        "(benches/recommend.py): feasible = the one-sided 95 % Clopper-Pearson upper bound of "
+        "the SysID FP rate <= 10 % (at most 2 of 75 or 77 nominal flights) and early FP <= 2 % "
+        "on both platforms; then the highest worse-platform TP rate, the longer worse-platform median "
         "lead, the smaller worse-platform |mean forecast error|; without a feasible candidate, "
         "the smallest summed excess first.\n\n"
         + (
