@@ -130,7 +130,8 @@ pub fn special_speed(b: &mut Bytes<'_>) -> f64 {
 /// The signal and indicator of stacked signal `k` from its axis byte `a` and its window byte
 /// `w` (the bytes older inputs used for the axis and the AC1 window, so that they keep their
 /// alignment): `a >= 240` the collective `u_t`; odd `a` in 128..240 an AR(2) fit (lag, window,
-/// trend and amplitude floor from `w`); otherwise the paper's axes and AC1 as before.
+/// trend and amplitude floor from `w`; its modulus, or its damping when `a & 16` is set);
+/// otherwise the paper's axes and AC1 as before.
 fn signal_from(k: usize, a: u8, w: u8) -> (Axis, cbefore_core::Indicator) {
     let paper = [Axis::Roll, Axis::Pitch, Axis::Yaw];
     let axis = if a >= 240 {
@@ -154,6 +155,9 @@ fn signal_from(k: usize, a: u8, w: u8) -> (Axis, cbefore_core::Indicator) {
         trend,
         min_rms_fraction: if w & 128 != 0 { 1e-3 } else { 0.0 },
     };
+    if a & 16 != 0 {
+        return (axis, cbefore_core::Indicator::Ar2Damping(c));
+    }
     (axis, cbefore_core::Indicator::Ar2Modulus(c))
 }
 
