@@ -16,7 +16,9 @@ the simulator, never changes it.
 ``--confirm T,T,...`` instead measures what a confirmation time would do (a warning raised only
 once the monitor's warning has lasted T s without a break, PX4 FailureDetector-style
 hysteresis), from the same replays: per T the nominal flights warned, the LOC flights warned
-before LOC and their median lead. Run it on calibration flights (``select``) to choose.
+before LOC and their median lead; ``--profile`` given twice (e.g. a u_p-only and a u_q-only
+profile) warns only while both warn ("both signals agree"). Run it on calibration flights
+(``select``) to choose.
 """
 
 from __future__ import annotations
@@ -138,15 +140,18 @@ def confirmed_onset(t: np.ndarray, w: np.ndarray, hold_s: float) -> float | None
     return None
 
 
-def confirm_table(dataset: Path, names: list[str], profile: Path, holds: list[float]) -> str:
+def confirm_table(dataset: Path, names: list[str], profiles: list[Path], holds: list[float]) -> str:
+    """Per confirmation time: nominal flights warned, LOC flights warned before LOC, median
+    lead; with several profiles the warning is on only while every one of them warns."""
     lines = ["| confirmation s | nominal warned | LOC warned before LOC | median lead s |",
              "|---|---|---|---|"]  # fmt: skip
     runs = []
     for n in names:
         labels = json.loads(Path(str(dataset / n) + ".labels.json").read_text())["labels"]
         (log,) = read_log(dataset / n)
-        res = run_stream(log, load_profile(profile))
-        runs.append((labels["loc_time_s"], res.t, np.asarray(res.warning)))
+        results = [run_stream(log, load_profile(p)) for p in profiles]
+        warn = np.logical_and.reduce([np.asarray(r.warning) for r in results])
+        runs.append((labels["loc_time_s"], results[0].t, warn))
     for h in holds:
         fp, tp, leads = 0, 0, []
         for loc, t, w in runs:
@@ -165,7 +170,13 @@ def confirm_table(dataset: Path, names: list[str], profile: Path, holds: list[fl
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("dataset", type=Path)
-    ap.add_argument("--profile", type=Path, required=True)
+    ap.add_argument(
+        "--profile",
+        type=Path,
+        action="append",
+        required=True,
+        help="profile JSON; with --confirm repeatable: warn only while every profile warns",
+    )
     ap.add_argument("--flights", default="", help="comma-separated file names (default: all)")
     ap.add_argument("--markdown", type=Path)
     ap.add_argument("--confirm", default="", help="confirmation times to measure, s (T,T,...)")
@@ -176,12 +187,12 @@ def main() -> int:
         names = args.flights.split(",")
     if args.confirm:
         holds = [float(x) for x in args.confirm.split(",")]
-        text = confirm_table(args.dataset, names, args.profile, holds)
+        text = confirm_table(args.dataset, names, list(args.profile), holds)
         if args.markdown:
             args.markdown.write_text(text, encoding="utf-8")
         sys.stdout.write(text)
         return 0
-    rows = [r for n in names if (r := row(args.dataset / n, args.profile)) is not None]
+    rows = [r for n in names if (r := row(args.dataset / n, args.profile[0])) is not None]
     lines = [
         "| flight | scenario | first warning s | after manoeuvre start s | to LOC s | warning "
         "lasts s | episodes | indicator per signal | AR(2) mode per signal: Hz, 1 - zeta | "
