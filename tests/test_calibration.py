@@ -215,6 +215,11 @@ def test_low_pass_filtered_rpm_is_refused_with_the_measured_reason(real_and_filt
     assert all(s.nominal_in_loc <= cbefore.MAX_NOMINAL_IN_LOC for s in ar2.summaries)
     assert [i["kind"] for i in ar2.profile.indicators] == ["ar2_modulus"] * 3
     assert "assumed U[0.9391, 1.0]" in ar2.report()
+    # So does the same fit read as a damping ratio, against the rate-free U[0.9, 1].
+    ar2d = calibrate([filtered], **kw, indicator="ar2d")
+    assert all(s.nominal_in_loc <= cbefore.MAX_NOMINAL_IN_LOC for s in ar2d.summaries)
+    assert [i["kind"] for i in ar2d.profile.indicators] == ["ar2_damping"] * 3
+    assert "assumed U[0.9, 1.0]" in ar2d.report()
 
 
 def test_calibrate_cli_refuses_with_exit_5_and_its_own_options(tmp_path, real_and_filtered):
