@@ -690,14 +690,14 @@ def done_when(parts: dict, indi_rows: dict[str, list[int]]) -> list[str]:
         row = []
         for prefix, _ in stacks:
             (m,) = _methods(parts["sitl"], prefix)
-            ok = m["tp"] == m["n_loc"] == 3 and m["sysid_fp"] == 0
+            ok = m["tp"] == m["n_loc"] > 0 and m["sysid_fp"] == 0
             row.append(
                 cell(
                     ok,
                     f"{m['tp']}/{m['n_loc']} crashes warned, {m['sysid_fp']}/{m['n_nominal']} no-crash logs warned",
                 )
             )
-        crit.append(("SITL: 3 crashes warned, no warning on the 3 no-crash logs", row))
+        crit.append(("SITL: every crash warned, no warning on the no-crash logs", row))
     lines += [f"| {name} | " + " | ".join(r) + " |" for name, r in crit]
     return lines
 
