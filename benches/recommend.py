@@ -126,7 +126,7 @@ CANDIDATE_GRID = {
 #: full of zeros (the indicator is 0 for much of the span before LOC) and the detector windows
 #: of AC1 too long for an indicator that is already a 1.25 s window; so the AR(2) candidates use
 #: the assumed AR(2) LOC reference and shorter detector windows. ``ar2d``: the same fit's
-#: damping 1 - zeta (docs/algorithm.md section 14: the modulus's false alarms on big tilt
+#: damping 1 - zeta (docs/algorithm.md section 15: the modulus's false alarms on big tilt
 #: steps are well-damped 1-3 Hz modes that sit near the unit circle at a 10 ms lag).
 AR2_GRID = {
     "indicator": (
