@@ -49,7 +49,7 @@ from cbefore.stream import run_stream
 
 REPO = Path(__file__).resolve().parents[1]
 PROFILES = REPO / "docs/results/flyaway_profile"
-SITL = Path("/work/shared/data/sitl")
+SITL = Path(__file__).resolve().parents[2] / "shared/data/sitl"  # ../shared, as in CI
 SITL_NOMINAL = SITL / "ardupilot-copter-4.7dev-sitl-nominal-aggressive-1.tlog"
 SITL_LOC = sorted(p for p in SITL.glob("*crash.tlog"))  # the LOC crashes and no-crash flights
 SITL_MANIFEST = REPO / "docs/results/sitl_flyaway_manifest.json"

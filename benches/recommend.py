@@ -49,10 +49,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from reference_result import run_checked  # benches/: the same runner
+from reference_result import SHARED, portable, run_checked  # benches/: the same runner
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path("/work/shared/data")
 PLATFORMS = ("cinego", "datacan75")
 LAYOUT = "betaflight-quadx"
 LABEL_RULE = "recovering:1.5"
@@ -185,7 +184,7 @@ def _cache_key(shown: str) -> str:
 def sh(args: list[str], *, stdout: Path | None = None) -> str:
     """Runs a command, records it, returns stdout (and writes it to ``stdout``)."""
     shown = " ".join(shlex.quote(a) for a in args)
-    COMMANDS.append(shown + (f" > {stdout.name}" if stdout else ""))
+    COMMANDS.append(portable(shown) + (f" > {stdout.name}" if stdout else ""))
     key = _cache_key(shown)  # before the command rewrites any of its outputs
     if key in CACHE and all(p.exists() for p in _outputs(args)):
         print(f"$ {shown}  (cached)", flush=True)
