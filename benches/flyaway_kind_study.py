@@ -143,12 +143,12 @@ def sitl_rows() -> list[Row]:
             lab = fl.labels
             kind = ("flyaway" if lab.flyaway_time_s is not None else
                     "altitude loss" if "loss" in m["outcome"] else "control")  # fmt: skip
-            track = tlog_vertical_track(SITL_DATA / m["file"], fl.log, m["commanded_alt_m"])
+            track = tlog_vertical_track(fl.log, m["commanded_alt_m"])
             rows.append(score_flight(Path(fl.name).stem, kind, m["split"], fl.log, prof,
                                      lab.flyaway_time_s, lab.manoeuvre_start_s, track))  # fmt: skip
     for p in SITL_LOC:
         for fl in load_flight_file(FlightSpec(path=str(p))):
-            track = tlog_vertical_track(p, fl.log, None)
+            track = tlog_vertical_track(fl.log, None)
             lab = fl.labels
             kind = "LOC crash" if lab.loc_time_s is not None else "oscillation, no crash"
             rows.append(score_flight(p.stem, kind, "shared", fl.log, prof, lab.loc_time_s,

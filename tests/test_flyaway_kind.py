@@ -135,7 +135,7 @@ def test_tlog_vertical_track_is_the_tlogs_global_position(sitl_profile: cbefore.
     pymavlink decodes it (relative_alt - commanded, -vz), on the reader's clock; it rises
     above the commanded altitude before the true-altitude flyaway label."""
     log = next(iter(read_log(VIBXYZ_CLIP_2)))
-    track = tlog_vertical_track(VIBXYZ_CLIP_2, log, commanded_alt_m=15.0)
+    track = tlog_vertical_track(log, commanded_alt_m=15.0)
     conn = mavutil.mavlink_connection(str(VIBXYZ_CLIP_2), dialect="ardupilotmega")
     rel, vz = [], []
     while (m := conn.recv_match(type="GLOBAL_POSITION_INT")) is not None:

@@ -26,7 +26,13 @@ from cbefore.cli import main as cli_main
 from cbefore.errors import LogReadError
 from cbefore.sources import RotorSpeedLog, read_log
 from cbefore.sources._tlog_pymavlink import PymavlinkDecoded, walk_tlog
-from cbefore.sources.mavlink import TLOG_MESSAGES, EscAssembler, load_dialect, read_tlog
+from cbefore.sources.mavlink import (
+    KEPT_MESSAGES,
+    TLOG_MESSAGES,
+    EscAssembler,
+    load_dialect,
+    read_tlog,
+)
 from support import tlog_reference
 
 SITL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sitl"
@@ -96,6 +102,12 @@ def _octo_telemetry(w: _Writer, n: int) -> None:
         rpm_b = [0, 0, 0, 0] if i % 11 == 0 else [11000 + (i * 7 + k) % 300 for k in range(4)]
         w.add(w.mav.esc_telemetry_1_to_4_encode([30] * 4, [1500] * 4, z, z, rpm_a, z), t + 2e-4)
         w.add(w.mav.esc_telemetry_5_to_8_encode(z, z, z, z, rpm_b, [i % 65536] * 4), t + 3e-4)
+        if i % 20 == 0:  # the vertical state the reader keeps (zeros trimmed at i % 100 == 0)
+            vz, alt_error = (0, 0.0) if i % 100 == 0 else (-150 + i % 300, -0.25 * (i % 9))
+            gpi = (5 * i, -353_000_000, 1_490_000_000, 584_000 + i, 15_000 - i, 3, -4, vz, 9000)
+            w.add(w.mav.global_position_int_encode(*gpi), t + 4e-4)
+            nco = (1.5, -2.0, 90, -45, 12, alt_error, 0.0, 0.5)
+            w.add(w.mav.nav_controller_output_encode(*nco), t + 5e-4, v1=i % 40 == 0)
         if i % 50 == 0:  # a message the reader does not decode
             w.add(w.mav.sys_status_encode(1, 1, 1, 500, 12000, 300, 80, 0, 0, 0, 0, 0, 0), t)
 
@@ -267,6 +279,11 @@ def test_decoded_messages_and_logs_equal_pymavlink_and_the_old_reader(
     slow = read_tlog(path, decoder="pymavlink")[0]
     assert fast.meta["decoder"] == "rust" and slow.meta["decoder"] == "pymavlink"
     _assert_same_log(fast, slow)
+    assert list(fast.messages) == list(slow.messages) == KEPT_MESSAGES
+    for name, cols in fast.messages.items():
+        assert list(cols) == list(slow.messages[name]), name
+        for col, a in cols.items():
+            assert _same(a, slow.messages[name][col]), f"{name}.{col}"
     _assert_same_log(fast, tlog_reference.read_tlog(path)[0])
 
 
@@ -294,6 +311,11 @@ def test_generated_files_exercise_what_they_are_named_for(generated: dict[str, P
     octo = dec("esc-telemetry-octo-5-to-8")
     assert octo.count("ESC_TELEMETRY_5_TO_8") == 1500
     assert octo.counters()["undecoded"] == 30  # the SYS_STATUS frames
+    assert octo.count("GLOBAL_POSITION_INT") == octo.count("NAV_CONTROLLER_OUTPUT") == 75
+    assert (octo.columns("GLOBAL_POSITION_INT")["vz"] < 0).any()
+    assert set(octo.columns("NAV_CONTROLLER_OUTPUT")["protocol"].tolist()) == {1, 2}
+    for path in SITL_TLOGS:  # the recorded autopilot streams GLOBAL_POSITION_INT
+        assert _rust(path).count("GLOBAL_POSITION_INT") > 100, path.name
 
 
 @pytest.mark.parametrize("name", sorted(CLEAN))

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -235,7 +234,7 @@ def log_vertical_track(log: RotorSpeedLog) -> VerticalTrack | None:
     tlog without position messages."""
     if log.format != "tlog" or log.t_log_s is None:
         return None
-    track = tlog_vertical_track(log.path, log)
+    track = tlog_vertical_track(log)
     return track if len(track.t_s) else None
 
 
@@ -320,59 +319,40 @@ def recent_tilt(t_att: FloatArray, tilt_deg: FloatArray, at: FloatArray) -> Floa
     return out
 
 
-def tlog_vertical_track(
-    path: str | os.PathLike[str], log: RotorSpeedLog, commanded_alt_m: float | None = None
-) -> VerticalTrack:
-    """The autopilot's (system 1, component 1) vertical state in tlog ``path``, mapped from
-    receive times onto ``log``'s ``t_s`` clock (``log`` is this tlog read by cbefore's reader).
-    The height above the commanded altitude is ``-NAV_CONTROLLER_OUTPUT.alt_error`` when the
-    tlog has it, else ``GLOBAL_POSITION_INT.relative_alt - commanded_alt_m`` when that is given
-    (a recorded mission's altitude), else unknown; the climb is ``-GLOBAL_POSITION_INT.vz``."""
-    from pymavlink import mavutil
-
-    from cbefore.sources.mavlink import load_dialect
-
-    load_dialect()
-    if log.t_log_s is None:
-        raise ValueError(f"{path}: the reader kept no receive times to map positions with")
-    conn = mavutil.mavlink_connection(os.fspath(path), dialect="cbefore", robust_parsing=True)
-    t: list[float] = []
-    rel: list[float] = []
-    climb: list[float] = []
-    nav_t: list[float] = []
-    nav_above: list[float] = []
-    first: float | None = None  # the reader's record clock counts from the first message
-    try:
-        while (m := conn.recv_match()) is not None:
-            stamp = float(m._timestamp)
-            first = stamp if first is None else first
-            mtype = m.get_type()
-            if mtype not in VERTICAL_MESSAGES or (m.get_srcSystem(), m.get_srcComponent()) != (
-                1,
-                1,
-            ):
-                continue
-            if mtype == "GLOBAL_POSITION_INT":
-                t.append(stamp - first)
-                rel.append(float(m.relative_alt) / 1000.0)
-                climb.append(-float(m.vz) / 100.0)
-            elif mtype == "NAV_CONTROLLER_OUTPUT":
-                nav_t.append(stamp - first)
-                nav_above.append(-float(m.alt_error))
-    finally:
-        conn.close()
-    recv = np.asarray(t, dtype=np.float64)
+def tlog_vertical_track(log: RotorSpeedLog, commanded_alt_m: float | None = None) -> VerticalTrack:
+    """The autopilot's (system 1, component 1) vertical state recorded in the tlog read into
+    ``log``, from the reader's decoded columns (``log.messages``: one read and one decoding
+    of the file serve both), mapped from receive times onto ``log``'s ``t_s`` clock. The
+    height above the commanded altitude is ``-NAV_CONTROLLER_OUTPUT.alt_error`` when the tlog
+    has it, else ``GLOBAL_POSITION_INT.relative_alt - commanded_alt_m`` when that is given (a
+    recorded mission's altitude), else unknown; the climb is ``-GLOBAL_POSITION_INT.vz``.
+    Raises ValueError for a log without receive times or those columns (not a tlog's)."""
+    pos = log.messages.get("GLOBAL_POSITION_INT")
+    nav = log.messages.get("NAV_CONTROLLER_OUTPUT")
+    if log.t_log_s is None or pos is None or nav is None:
+        raise ValueError(
+            f"{log.path}: the reader kept no receive times or position messages to map "
+            "(a tlog read by cbefore.sources.mavlink.read_tlog has them)"
+        )
+    sel = _autopilot_rows(pos)
+    recv = pos["t_log_s"][sel]
     t_s = np.interp(recv, log.t_log_s, log.t_s)
-    if nav_t:
-        above = np.interp(recv, np.asarray(nav_t), np.asarray(nav_above))
+    climb = -pos["vz"][sel].astype(np.float64) / 100.0
+    nav_sel = _autopilot_rows(nav)
+    if nav_sel.any():
+        nav_above = -nav["alt_error"][nav_sel].astype(np.float64)
+        above = np.interp(recv, nav["t_log_s"][nav_sel], nav_above)
     elif commanded_alt_m is not None:
-        above = np.asarray(rel) - float(commanded_alt_m)
+        above = pos["relative_alt"][sel].astype(np.float64) / 1000.0 - float(commanded_alt_m)
     else:
         above = np.full(len(t_s), np.nan)
     tilt = None
     if log.attitude is not None:
         t_att, roll, pitch = log.attitude
         tilt = recent_tilt(t_att, np.maximum(np.abs(roll), np.abs(pitch)), t_s)
-    return VerticalTrack(
-        t_s, np.asarray(above, dtype=np.float64), np.asarray(climb, dtype=np.float64), tilt
-    )
+    return VerticalTrack(t_s, above, climb, tilt)
+
+
+def _autopilot_rows(cols: dict[str, npt.NDArray[Any]]) -> npt.NDArray[np.bool_]:
+    """Rows of decoded message columns sent by the autopilot (system 1, component 1)."""
+    return np.asarray((cols["sysid"] == 1) & (cols["compid"] == 1))

@@ -59,7 +59,10 @@ pub fn rotor_speeds(
             MessageKind::EscTelemetry1To4 => (&t.esc_telemetry_1_to_4.header, Some(0u8)),
             MessageKind::EscTelemetry5To8 => (&t.esc_telemetry_5_to_8.header, Some(4)),
             MessageKind::EscTelemetry9To12 => (&t.esc_telemetry_9_to_12.header, Some(8)),
-            MessageKind::Heartbeat => continue,
+            // not part of the rotor-speed pass (the reader uses their columns directly)
+            MessageKind::Heartbeat
+            | MessageKind::GlobalPositionInt
+            | MessageKind::NavControllerOutput => continue,
         };
         if header.sysid[row] != sysid {
             continue;

@@ -232,7 +232,9 @@ def replay_log(
             "dt_loc_s": _finite_or_none(float(dt_loc[i])),
         }
 
-    kinds = warning_kinds(res, profile, log_vertical_track(log))
+    # the vertical state only names the kind of a warning: no warning, no track
+    track = log_vertical_track(log) if np.isfinite(dt_loc).any() else None
+    kinds = warning_kinds(res, profile, track)
     first_warning = at(int(episodes[0]) if episodes.size else None)
     if first_warning is not None:
         first_warning["kind"] = kinds[int(episodes[0])]

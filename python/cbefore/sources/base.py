@@ -55,6 +55,11 @@ class RotorSpeedLog:
     log's gyro and accelerometer) when ``attitude`` is set, else None; a reader that leaves it
     unset with an attitude gets ``"logged"``. ``rate_remedy`` says, for a source that logs rotor
     speed slowly, which setting of the autopilot raises the rate (for too-slow messages).
+
+    ``messages``: columns of other recorded messages the reader kept, by message name (tlog:
+    ``GLOBAL_POSITION_INT`` and ``NAV_CONTROLLER_OUTPUT`` as the decoder gives them, header
+    and fields, plus ``t_log_s``, each row's receive time on the ``t_log_s`` clock), so their
+    users (:mod:`cbefore.flyaway_kind`) need not read the file again; empty for other formats.
     """
 
     path: str
@@ -69,6 +74,7 @@ class RotorSpeedLog:
     t_log_s: FloatArray | None = None
     attitude_source: str | None = None
     rate_remedy: str | None = None
+    messages: dict[str, dict[str, npt.NDArray[Any]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.attitude is None:

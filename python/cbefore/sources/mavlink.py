@@ -3,7 +3,8 @@
 Rotor speeds come from PX4's ``ESC_STATUS`` (#291, four ESCs per message, ``index`` 0/4/8...,
 sender clock ``time_usec``) or ArduPilot's ``ESC_TELEMETRY_1_TO_4`` / ``5_TO_8`` / ``9_TO_12``
 (#11030-11032, no timestamp); roll and pitch from ``ATTITUDE``; arming and vehicle type from
-the autopilot's ``HEARTBEAT``.
+the autopilot's ``HEARTBEAT``; ``GLOBAL_POSITION_INT`` and ``NAV_CONTROLLER_OUTPUT`` are kept
+as columns for the warning kind (:data:`KEPT_MESSAGES`).
 
 Decoding (``decoder=``): ``"rust"`` (default) walks and decodes the whole file in the Rust
 crate ``cbefore-mavlink`` (``cbefore._core.decode_tlog``; layouts and CRC_EXTRA generated from
@@ -39,6 +40,7 @@ from cbefore.sources.base import RotorSpeedLog, check_rows
 __all__ = [
     "DECODERS",
     "DIALECT_NAME",
+    "KEPT_MESSAGES",
     "TLOG_MESSAGES",
     "EscAssembler",
     "TlogWriter",
@@ -48,16 +50,18 @@ __all__ = [
     "read_tlog",
 ]
 
-#: The messages the reader decodes (all others are counted, not decoded).
-TLOG_MESSAGES = [
-    "HEARTBEAT",
-    "ATTITUDE",
+_ESC_MESSAGES = [
     "ESC_STATUS",
     "ESC_TELEMETRY_1_TO_4",
     "ESC_TELEMETRY_5_TO_8",
     "ESC_TELEMETRY_9_TO_12",
 ]
-_ESC_MESSAGES = TLOG_MESSAGES[2:]
+#: Messages whose columns the log keeps (``RotorSpeedLog.messages``): the autopilot's vertical
+#: state for the warning kind (:func:`cbefore.flyaway_kind.tlog_vertical_track`), decoded in
+#: the same pass as the rotor speeds.
+KEPT_MESSAGES = ["GLOBAL_POSITION_INT", "NAV_CONTROLLER_OUTPUT"]
+#: The messages the reader decodes (all others are counted, not decoded).
+TLOG_MESSAGES = ["HEARTBEAT", "ATTITUDE", *_ESC_MESSAGES, *KEPT_MESSAGES]
 #: ``decoder=`` choices of :func:`read_tlog`.
 DECODERS = ("rust", "pymavlink")
 
@@ -206,6 +210,11 @@ def _build_log(p: Path, dec: _Decoded, decoder: str) -> RotorSpeedLog:
         "truncated_frames": counters["truncated_frames"],
         "decoder": decoder,
     }
+    kept = {}
+    for name in KEPT_MESSAGES:
+        cols = dec.columns(name)
+        cols["t_log_s"] = cols["time_us"].astype(np.float64) * 1e-6 - first_recv
+        kept[name] = cols
     return RotorSpeedLog(
         path=str(p),
         format="tlog",
@@ -217,6 +226,7 @@ def _build_log(p: Path, dec: _Decoded, decoder: str) -> RotorSpeedLog:
         armed=armed,
         meta=meta,
         t_log_s=t_log,
+        messages=kept,
     )
 
 
