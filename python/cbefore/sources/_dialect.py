@@ -51,23 +51,27 @@ DIALECT_NAME = "cbefore"
 #: Name of the daemon's link dialect.
 LINK_DIALECT_NAME = "cbefore_link"
 #: The messages the daemon reads (those the Rust tlog decoder decodes: HEARTBEAT, ATTITUDE,
-#: the ESC messages; and COMMAND_ACK) or sends (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT,
-#: COMMAND_LONG): its link's dialect. Any other message arrives as pymavlink's
-#: ``UNKNOWN_<id>``, undecoded.
-LINK_MESSAGES = (
-    *(str(m["name"]) for m in _core.tlog_messages()),
-    "COMMAND_LONG",
-    "COMMAND_ACK",
-    "STATUSTEXT",
-    "NAMED_VALUE_FLOAT",
-    # --protect (cbefore.daemon.protect): parameters read, set and echoed
-    "PARAM_VALUE",
-    "PARAM_SET",
-    "PARAM_REQUEST_READ",
-    # the vertical state that tells a flyaway warning (cbefore.flyaway_kind)
-    "GLOBAL_POSITION_INT",
-    "NAV_CONTROLLER_OUTPUT",
-    "VFR_HUD",
+#: the ESC messages, GLOBAL_POSITION_INT, NAV_CONTROLLER_OUTPUT; and COMMAND_ACK, VFR_HUD...)
+#: or sends (HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT, COMMAND_LONG): its link's dialect, each
+#: message once. Any other message arrives as pymavlink's ``UNKNOWN_<id>``, undecoded.
+LINK_MESSAGES = tuple(
+    dict.fromkeys(
+        (
+            *(str(m["name"]) for m in _core.tlog_messages()),
+            "COMMAND_LONG",
+            "COMMAND_ACK",
+            "STATUSTEXT",
+            "NAMED_VALUE_FLOAT",
+            # --protect (cbefore.daemon.protect): parameters read, set and echoed
+            "PARAM_VALUE",
+            "PARAM_SET",
+            "PARAM_REQUEST_READ",
+            # the vertical state that tells a flyaway warning (cbefore.flyaway_kind)
+            "GLOBAL_POSITION_INT",
+            "NAV_CONTROLLER_OUTPUT",
+            "VFR_HUD",
+        )
+    )
 )
 
 #: The enums of the link dialect: those pymavlink's ``mavutil`` reads from its dialect
