@@ -113,8 +113,11 @@ def test_live_vibration_flyaway_is_announced_as_flyaway(tmp_path: Path) -> None:
     assert code == 0, d.stderr()[-2000:]
     label = label_t()
     if label is None:
-        pytest.fail(f"SITL did not climb away under {ONSET} (max true altitude above home "
-                    f"{max(a for _, a in true_alt) - home:.1f} m): the recipe's premise failed")  # fmt: skip
+        # the real physics' outcome, like SITL's aborts above: the vibration did not make it
+        # climb this time (seen once in CI: 17.1 m, 2 m above the 15 m hover), so there is no
+        # flyaway whose warning could be judged
+        pytest.xfail(f"SITL did not climb away under {ONSET} (max true altitude above home "
+                     f"{max(a for _, a in true_alt) - home:.1f} m): the recipe's premise failed")  # fmt: skip
     said = flyaway_said()
     texts = [t for _, _, t in g.forwarded_texts if "cbefore" in t]
     warned = [e for e in events if e.get("event") == "state"
