@@ -361,6 +361,8 @@ impl OutputChecker {
                 Reason::Idle,
                 Reason::Settling,
                 Reason::NoData,
+                // armed with every speed 0 below an idle-speed gate (docs/algorithm.md)
+                Reason::RotorsStopped,
             ],
             MonitorState::WarmingUp => &[
                 Reason::Filling,
